@@ -1,0 +1,1405 @@
+"""The Allan deviation family: ADEV, OADEV, MDEV, HDEV, OHDEV and TDEV with confidence intervals.
+
+All estimators work on the phase (angle) record ``x`` obtained by integrating the rate samples
+``y`` (gyro rad/s, accel m/s^2 or fractional frequency) with their sample mean removed::
+
+    x[0] = 0,   x[k] = tau0 * sum_{i<k} (y[i] - mean(y)),   tau0 = 1 / fs.
+
+Removing the mean rate adds a linear function of time to ``x``, which every estimator below
+annihilates exactly (they are built from second or third differences of ``x``), so it changes
+nothing but the rounding error: it keeps ``|x|`` small, so a constant bias of any size does not
+cost precision.  Phase input is treated the same way (its end-to-end linear trend is removed).
+
+Estimators (NIST SP 1065, W. J. Riley, *Handbook of Frequency Stability Analysis*, 2008; IEEE
+Std 952-1997 Annex C), ``N`` phase points, averaging factor ``m``, ``tau = m tau0``:
+
+===========  ======================================================================  ==========
+kind         variance                                                                 terms n
+===========  ======================================================================  ==========
+``adev``     1/(2 tau^2 n) sum_j (x[jm+2m] - 2x[jm+m] + x[jm])^2  (SP1065 eq. 7)      (N-1)//m-1
+``oadev``    1/(2 tau^2 n) sum_k (x[k+2m] - 2x[k+m] + x[k])^2     (SP1065 eq. 11)     N-2m
+``mdev``     1/(2 m^2 tau^2 n) sum_j (sum_{i=j}^{j+m-1} x[i+2m]-2x[i+m]+x[i])^2 (14) N-3m+1
+``tdev``     tau^2/3 * MVAR                                       (SP1065 eq. 15)     N-3m+1
+``hdev``     1/(6 tau^2 n) sum_j (x[jm+3m]-3x[jm+2m]+3x[jm+m]-x[jm])^2 (eq. 18)     (N-1)//m-2
+``ohdev``    1/(6 tau^2 n) sum_k (x[k+3m]-3x[k+2m]+3x[k+m]-x[k])^2 (SP1065 eq. 20)   N-3m
+===========  ======================================================================  ==========
+
+Confidence intervals are chi-square intervals (SP1065 eq. 45) with the equivalent degrees of
+freedom of Greenhall & Riley (2003), "Uncertainty of stability variances based on finite
+differences", 35th PTTI meeting (:func:`greenhall_edf`); the power-law noise type per tau is
+identified with the lag-1 autocorrelation method of Riley & Greenhall (2004), "Power law noise
+identification using the lag 1 autocorrelation", 18th EFTF, or given by the caller.
+
+The computation loops over ``m`` in Python and is vectorised over the samples (in blocks, so the
+working memory stays O(N c) whatever the number of averaging factors).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Union
+
+import numpy as np
+from scipy import stats
+
+__all__ = [
+    "KINDS",
+    "AllanResult",
+    "adev",
+    "oadev",
+    "mdev",
+    "hdev",
+    "ohdev",
+    "tdev",
+    "tau_grid",
+    "oavar_sums",
+    "greenhall_edf",
+    "confidence_bounds",
+    "noise_id",
+    "oadev_from_sums",
+    "oadev_rate_corrected",
+    "oadev_rate_printed",
+]
+
+KINDS: tuple[str, ...] = ("adev", "oadev", "mdev", "hdev", "ohdev", "tdev")
+
+#: difference order d, overlapping (estimator stride 1), modified (F = 1)
+_KIND_INFO: dict[str, tuple[int, bool, bool]] = {
+    "adev": (2, False, False),
+    "oadev": (2, True, False),
+    "mdev": (2, True, True),
+    "tdev": (2, True, True),
+    "hdev": (3, False, False),
+    "ohdev": (3, True, False),
+}
+
+TauSpec = Union[str, int, float, "np.ndarray", list, tuple]
+
+_BLOCK = 1 << 16          # samples per block in the vectorised loops
+_NOISE_ID_MIN = 30        # Riley & Greenhall: at least ~30 decimated points for the lag-1 ACF
+_NOISE_ID_MAX = 1 << 20   # at most this many decimated points enter the noise identification
+_DEFAULT_ALPHA = 0        # white rate noise (white FM): what an IMU shows at short tau
+
+
+# --------------------------------------------------------------------------------------------
+# result type
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class AllanResult:
+    """A deviation curve with its confidence intervals.
+
+    Attributes
+    ----------
+    kind : str
+        ``'adev'``, ``'oadev'``, ``'mdev'``, ``'hdev'``, ``'ohdev'`` or ``'tdev'``.
+    fs : float
+        Sample rate in Hz (``1 / tau0``).
+    m : ndarray of int64, shape (k,)
+        Averaging factors.
+    tau : ndarray, shape (k,)
+        Averaging times ``m / fs`` in seconds.
+    dev : ndarray, shape (k,) or (k, c)
+        The deviation, in units of the input rate (TDEV: rate units times seconds, i.e. angle).
+    n : ndarray of int64, shape (k,)
+        Number of terms in the sum of each estimate.
+    edf : ndarray, same shape as ``dev``
+        Equivalent degrees of freedom (Greenhall & Riley 2003).
+    lo, hi : ndarray, same shape as ``dev``
+        Lower and upper bound of the two-sided ``confidence`` chi-square interval on ``dev``.
+    confidence : float
+        Two-sided confidence level of ``[lo, hi]`` (default 0.683, "1 sigma").
+    """
+
+    kind: str
+    fs: float
+    m: np.ndarray
+    tau: np.ndarray
+    dev: np.ndarray
+    n: np.ndarray
+    edf: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    confidence: float
+
+    @property
+    def var(self) -> np.ndarray:
+        """The variance ``dev**2`` (units of the input rate squared)."""
+        return np.asarray(self.dev) ** 2
+
+
+# --------------------------------------------------------------------------------------------
+# argument checking and preparation
+# --------------------------------------------------------------------------------------------
+def _check_fs(fs: float) -> float:
+    try:
+        fsf = float(fs)
+    except (TypeError, ValueError):
+        raise ValueError(f"fs must be a number in Hz, got {fs!r}") from None
+    if not math.isfinite(fsf) or fsf <= 0.0:
+        raise ValueError(f"fs must be a finite sample rate > 0 Hz, got {fs!r}")
+    return fsf
+
+
+def _check_kind(kind: str) -> tuple[int, bool, bool]:
+    if kind not in _KIND_INFO:
+        raise ValueError(f"unknown deviation kind {kind!r}; expected one of {KINDS}")
+    return _KIND_INFO[kind]
+
+
+def _check_confidence(confidence: float) -> float:
+    c = float(confidence)
+    if not (0.0 < c < 1.0):
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    return c
+
+
+def _as_2d(data: Any, axis: int, what: str = "data") -> tuple[np.ndarray, bool]:
+    """``data`` as float64 (N, c) with samples along axis 0; flag True for 1-D input."""
+    arr = np.asarray(data, dtype=np.float64)
+    if arr.ndim == 0:
+        raise ValueError(f"{what} must be a 1-D or 2-D array, got a scalar")
+    if arr.ndim > 2:
+        raise ValueError(f"{what} must be a 1-D or 2-D array, got {arr.ndim} dimensions")
+    if not -arr.ndim <= axis < arr.ndim:
+        raise ValueError(f"axis {axis} out of range for {arr.ndim}-D {what}")
+    if arr.ndim == 2 and axis % 2 == 1:
+        arr = arr.T
+    if arr.shape[0] == 0 or arr.size == 0:
+        raise ValueError(f"{what} is empty")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} contains NaN or infinite values")
+    one_d = arr.ndim == 1
+    return (arr[:, None] if one_d else arr), one_d
+
+
+def _integrate_demeaned(col: np.ndarray, tau0: float, out: np.ndarray) -> None:
+    """``out[:] = tau0 * cumsum(col - mean(col))``, blockwise, without an O(N) temporary.
+
+    The mean is computed in two passes (pairwise sum, then the compensated sum of the
+    residuals), so what is integrated has a zero mean to the last ulp.  Within blocks of
+    ``_BLOCK`` samples a plain running sum is used; the block offsets are accumulated with
+    Neumaier's compensated summation, so the rounding error of ``out`` grows like
+    ``sqrt(block)`` ulps of the running sum instead of ``sqrt(N)``.
+    """
+    n = col.shape[0]
+    b = _BLOCK
+    mu = float(np.mean(col))
+    buf = np.empty(min(b, n))
+    parts = []
+    for a in range(0, n, b):
+        u = buf[: min(b, n - a)]
+        np.subtract(col[a: a + b], mu, out=u)
+        parts.append(float(np.add.reduce(u)))
+    mu += math.fsum(parts) / n
+    s = 0.0
+    comp = 0.0
+    for a in range(0, n, b):
+        u = buf[: min(b, n - a)]
+        np.subtract(col[a: a + b], mu, out=u)
+        u *= tau0
+        o = out[a: a + b]
+        np.cumsum(u, out=o)
+        total = float(o[-1])
+        off = s + comp
+        if off != 0.0:
+            o += off
+        t = s + total                                   # Neumaier step on the offsets
+        if abs(s) >= abs(total):
+            comp += (s - t) + total
+        else:
+            comp += (total - t) + s
+        s = t
+
+
+def _phase_from(arr: np.ndarray, fs: float, data_type: str) -> np.ndarray:
+    """Phase record (N_phase, c), Fortran order (contiguous columns), de-trended as documented."""
+    n, c = arr.shape
+    tau0 = 1.0 / fs
+    if data_type == "rate":
+        x = np.empty((n + 1, c), dtype=np.float64, order="F")
+        x[0, :] = 0.0
+        for j in range(c):
+            _integrate_demeaned(arr[:, j], tau0, x[1:, j])
+        return x
+    if data_type == "phase":
+        x = np.empty((n, c), dtype=np.float64, order="F")
+        ramp = np.arange(n, dtype=np.float64) / max(n - 1, 1)
+        for j in range(c):
+            col = arr[:, j]
+            x0 = float(col[0])
+            slope = float(col[-1]) - x0
+            x[:, j] = (col - x0) - slope * ramp
+        return x
+    raise ValueError(f"data_type must be 'rate' or 'phase', got {data_type!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# tau grid
+# --------------------------------------------------------------------------------------------
+def _n_terms(kind: str, n_phase: int, m: np.ndarray) -> np.ndarray:
+    """Number of terms of each estimate for ``n_phase`` phase points."""
+    m = np.asarray(m, dtype=np.int64)
+    if kind == "adev":
+        return (n_phase - 1) // m - 1
+    if kind == "oadev":
+        return n_phase - 2 * m
+    if kind in ("mdev", "tdev"):
+        return n_phase - 3 * m + 1
+    if kind == "hdev":
+        return (n_phase - 1) // m - 2
+    if kind == "ohdev":
+        return n_phase - 3 * m
+    raise ValueError(f"unknown deviation kind {kind!r}; expected one of {KINDS}")
+
+
+def _max_m(kind: str, n_phase: int) -> int:
+    """Largest m with at least 2 terms (the allantools rule: estimates with n <= 1 dropped)."""
+    if kind == "adev":
+        mm = (n_phase - 1) // 3
+    elif kind == "oadev":
+        mm = (n_phase - 2) // 2
+    elif kind in ("mdev", "tdev"):
+        mm = (n_phase - 1) // 3
+    elif kind == "hdev":
+        mm = (n_phase - 1) // 4
+    else:  # ohdev
+        mm = (n_phase - 2) // 3
+    return int(min(mm, n_phase - 1))
+
+
+def tau_grid(n_samples: int, fs: float, taus: TauSpec, *, kind: str = "oadev",
+             data_type: str = "rate") -> np.ndarray:
+    """Averaging factors ``m`` (tau = m / fs) for a record, following allantools / Stable32.
+
+    Parameters
+    ----------
+    n_samples : int
+        Record length: number of rate samples (``data_type='rate'``, the phase record then has
+        ``n_samples + 1`` points) or of phase points (``data_type='phase'``).
+    fs : float
+        Sample rate in Hz.
+    taus : str, int or array_like
+        ``'octave'``: m = 1, 2, 4, ... 2^floor(log2 N);
+        ``'decade'``: m = 1, 2, 4, 10, 20, 40, 100, ... (allantools, Stable32-like);
+        ``'all'``: every m = 1, 2, 3, ...;
+        an ``int`` p >= 1: about p log-spaced points per decade, m = round(10^(i/p)), unique;
+        otherwise an array of averaging times in seconds, each rounded to the nearest m >= 1
+        (duplicates removed; times longer than the largest valid tau are dropped).
+        In every case only m with at least two terms in the estimator of ``kind`` are kept
+        (oadev: N - 2m >= 2, adev: (N-1)//m - 1 >= 2, mdev/tdev: N - 3m + 1 >= 2,
+        hdev: (N-1)//m - 2 >= 2, ohdev: N - 3m >= 2, N phase points) — the allantools rule.
+        Stable32 stops earlier (at N/4 or N/5, its "stop ratio"), so its octave tables end at
+        a smaller m than this grid.
+    kind : str
+        Deviation kind the grid is for (sets the largest m).
+    data_type : {'rate', 'phase'}
+        What ``n_samples`` counts.
+
+    Returns
+    -------
+    ndarray of int64
+        Sorted, unique averaging factors.
+
+    Raises
+    ------
+    ValueError
+        On a bad ``fs``, unknown ``taus`` string, a tau shorter than ``1/fs``, or a record too
+        short for even m = 1.
+    """
+    fs = _check_fs(fs)
+    _check_kind(kind)
+    if data_type not in ("rate", "phase"):
+        raise ValueError(f"data_type must be 'rate' or 'phase', got {data_type!r}")
+    n = int(n_samples)
+    n_phase = n + 1 if data_type == "rate" else n
+    mmax = _max_m(kind, n_phase)
+    if mmax < 1:
+        need = {"adev": 6, "oadev": 4, "mdev": 4, "tdev": 4, "hdev": 9, "ohdev": 5}[kind]
+        if data_type == "rate":
+            need -= 1
+        raise ValueError(
+            f"too few samples for {kind}: {n} {data_type} samples, need at least {need}")
+    if isinstance(taus, (bool, np.bool_)):
+        raise ValueError(f"taus must be a string, an int or an array of seconds, got {taus!r}")
+    if isinstance(taus, str):
+        if taus == "octave":
+            m = 2 ** np.arange(int(math.floor(math.log2(n_phase))) + 1, dtype=np.int64)
+        elif taus == "decade":
+            dec = int(math.floor(math.log10(n_phase)))
+            m = np.array([f * 10**k for k in range(dec + 1) for f in (1, 2, 4)], dtype=np.int64)
+        elif taus == "all":
+            m = np.arange(1, mmax + 1, dtype=np.int64)
+        else:
+            raise ValueError(
+                f"unknown taus {taus!r}; expected 'octave', 'decade', 'all', an int "
+                "(points per decade) or an array of averaging times in seconds")
+    elif isinstance(taus, (int, np.integer)):
+        ppd = int(taus)
+        if ppd < 1:
+            raise ValueError(f"points per decade must be >= 1, got {ppd}")
+        top = math.log10(mmax) if mmax > 1 else 0.0
+        i = np.arange(int(math.floor(top * ppd + 1e-9)) + 1)
+        m = np.unique(np.round(10.0 ** (i / ppd)).astype(np.int64))
+    else:
+        t = np.atleast_1d(np.asarray(taus, dtype=np.float64)).ravel()
+        if t.size == 0:
+            raise ValueError("taus is an empty array")
+        if not np.all(np.isfinite(t)):
+            raise ValueError("taus contains NaN or infinite values")
+        if np.any(t * fs < 1.0 - 1e-9):
+            raise ValueError(
+                f"tau {float(t.min())!r} s is shorter than the sample interval 1/fs = "
+                f"{1.0 / fs!r} s")
+        m = np.unique(np.round(t * fs).astype(np.int64))
+    m = m[(m >= 1) & (m <= mmax)]
+    if m.size == 0:
+        raise ValueError(
+            f"no valid averaging time for {kind} with {n} {data_type} samples at {fs} Hz "
+            f"(largest tau {mmax / fs!r} s)")
+    return m.astype(np.int64)
+
+
+# --------------------------------------------------------------------------------------------
+# the sums
+# --------------------------------------------------------------------------------------------
+def _diff_sumsq(x: np.ndarray, m: int, d: int, stride: int) -> tuple[float, int]:
+    """Sum of squares of the d-th order differences at lag m, stride ``stride`` (1-D x)."""
+    npts = x.shape[0]
+    n = (npts - 1 - d * m) // stride + 1
+    if n < 1:
+        return 0.0, 0
+    blk = max(1, min(n, _BLOCK))
+    b1 = np.empty(blk)
+    b2 = np.empty(blk)
+    partial: list[float] = []
+    for a in range(0, n, blk):
+        ln = min(blk, n - a)
+        s = a * stride
+        e = s + (ln - 1) * stride + 1
+        u1 = b1[:ln]
+        u2 = b2[:ln]
+        # first differences at lag m are formed first: they are small, so the rounding error
+        # is relative to them and not to |x|
+        if d == 2:
+            np.subtract(x[s + 2 * m: e + 2 * m: stride], x[s + m: e + m: stride], out=u1)
+            np.subtract(x[s + m: e + m: stride], x[s:e:stride], out=u2)
+            u1 -= u2
+        else:  # d == 3: (x3 - x2) - 2 (x2 - x1) + (x1 - x0)
+            np.subtract(x[s + 3 * m: e + 3 * m: stride], x[s + 2 * m: e + 2 * m: stride], out=u1)
+            np.subtract(x[s + 2 * m: e + 2 * m: stride], x[s + m: e + m: stride], out=u2)
+            u2 *= 2.0
+            u1 -= u2
+            np.subtract(x[s + m: e + m: stride], x[s:e:stride], out=u2)
+            u1 += u2
+        np.square(u1, out=u2)
+        partial.append(float(np.add.reduce(u2)))   # pairwise summation
+    return math.fsum(partial), n
+
+
+def _mod_sumsq(x: np.ndarray, m: int) -> tuple[float, int]:
+    """Sum over j of the squared inner sums v_j = sum_{i=j}^{j+m-1} (x[i+2m] - 2x[i+m] + x[i]).
+
+    v_0 is summed directly; v_{j+1} = v_j + (x[j+3m] - 3x[j+2m] + 3x[j+m] - x[j]) is a running
+    sum of small third differences (leapsecond.com adev_lib), carried across blocks.
+    """
+    npts = x.shape[0]
+    n = npts - 3 * m + 1
+    if n < 1:
+        return 0.0, 0
+    first = (x[2 * m: 3 * m] - x[m: 2 * m]) - (x[m: 2 * m] - x[0:m])
+    v = math.fsum(first.tolist()) if m <= 4096 else float(np.sum(first))
+    partial = [v * v]
+    nd = n - 1          # number of increments
+    blk = max(1, min(nd, _BLOCK))
+    b1 = np.empty(blk)
+    b2 = np.empty(blk)
+    for a in range(0, nd, blk):
+        ln = min(blk, nd - a)
+        u1 = b1[:ln]
+        u2 = b2[:ln]
+        np.subtract(x[a + 3 * m: a + 3 * m + ln], x[a + 2 * m: a + 2 * m + ln], out=u1)
+        np.subtract(x[a + 2 * m: a + 2 * m + ln], x[a + m: a + m + ln], out=u2)
+        u2 *= 2.0
+        u1 -= u2
+        np.subtract(x[a + m: a + m + ln], x[a: a + ln], out=u2)
+        u1 += u2                        # third difference at j = a .. a+ln-1
+        np.cumsum(u1, out=u1)
+        u1 += v
+        v = float(u1[-1])
+        np.square(u1, out=u2)
+        partial.append(float(np.add.reduce(u2)))   # pairwise summation
+    return math.fsum(partial), n
+
+
+def _check_phase_and_m(x: Any, m: Any) -> tuple[np.ndarray, bool, np.ndarray]:
+    xa = np.asarray(x, dtype=np.float64)
+    if xa.ndim not in (1, 2):
+        raise ValueError(f"x must be a 1-D or 2-D array, got {xa.ndim} dimensions")
+    if xa.shape[0] == 0 or xa.size == 0:
+        raise ValueError("x is empty")
+    one_d = xa.ndim == 1
+    x2 = xa[:, None] if one_d else xa
+    ma = np.atleast_1d(np.asarray(m))
+    if ma.ndim != 1 or ma.size == 0:
+        raise ValueError("m must be a non-empty 1-D array of averaging factors")
+    if not np.all(np.equal(np.round(ma), ma)):
+        raise ValueError("m must contain integers")
+    mi = ma.astype(np.int64)
+    if np.any(mi < 1):
+        raise ValueError("averaging factors m must be >= 1")
+    return x2, one_d, mi
+
+
+def oavar_sums(x: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Overlapping Allan sums of squared second differences, direct O(N) per averaging factor.
+
+    ``S[k] = sum_{j=0}^{N-2m-1} (x[j+2m] - 2 x[j+m] + x[j])^2`` along axis 0, with ``m = m[k]``,
+    and ``count[k] = N - 2m``; AVAR(tau) = S / (2 tau^2 count) (NIST SP 1065 eq. 11; the
+    paper's eq. 2).  ``x`` is the phase (angle) record, NOT divided by tau^2.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N,) or (N, c)
+        Phase / angle samples (rad, m/s, s), samples along axis 0.
+    m : array_like of int, shape (k,)
+        Averaging factors, each with ``N - 2m >= 1``.
+
+    Returns
+    -------
+    S : ndarray, shape (k,) or (k, c)
+        Sums of squares (units of x squared).
+    count : ndarray of int64, shape (k,)
+        Number of terms, ``N - 2m``.
+    """
+    x2, one_d, mi = _check_phase_and_m(x, m)
+    npts = x2.shape[0]
+    count = npts - 2 * mi
+    if np.any(count < 1):
+        raise ValueError(f"averaging factor too large for {npts} phase points (need N - 2m >= 1)")
+    c = x2.shape[1]
+    out = np.empty((mi.size, c))
+    for j in range(c):
+        col = np.ascontiguousarray(x2[:, j])
+        for i, mm in enumerate(mi.tolist()):
+            out[i, j] = _diff_sumsq(col, mm, 2, 1)[0]
+    return (out[:, 0] if one_d else out), count.astype(np.int64)
+
+
+def _variances(kind: str, x: np.ndarray, m: np.ndarray, fs: float) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """Variance (k, c) and number of terms (k,) for phase x of shape (N, c)."""
+    npts, c = x.shape
+    tau = m.astype(np.float64) / fs
+    if kind == "oadev":
+        sums, cnt0 = oavar_sums(x, m)      # the hook for the fast engine (same contract)
+        return sums.reshape(m.size, c) / (2.0 * tau[:, None] ** 2 * cnt0[:, None]), cnt0
+    d, overlapping, modified = _KIND_INFO[kind]
+    out = np.empty((m.size, c))
+    cnt = _n_terms(kind, npts, m)
+    for j in range(c):
+        col = np.ascontiguousarray(x[:, j])
+        for i, mm in enumerate(m.tolist()):
+            if modified:
+                s, _ = _mod_sumsq(col, mm)
+                v = s / (2.0 * mm * mm * tau[i] ** 2 * cnt[i])
+                if kind == "tdev":
+                    v *= tau[i] ** 2 / 3.0
+            else:
+                s, _ = _diff_sumsq(col, mm, d, 1 if overlapping else mm)
+                v = s / ((2.0 if d == 2 else 6.0) * tau[i] ** 2 * cnt[i])
+            out[i, j] = v
+    return out, cnt.astype(np.int64)
+
+
+# --------------------------------------------------------------------------------------------
+# noise identification (Riley & Greenhall 2004)
+# --------------------------------------------------------------------------------------------
+def _lag1_acf(z: np.ndarray) -> float:
+    zc = z - np.mean(z)
+    den = float(np.dot(zc, zc))
+    if not den > 0.0:
+        return math.nan
+    return float(np.dot(zc[:-1], zc[1:])) / den
+
+
+def _detrend_quadratic(z: np.ndarray) -> np.ndarray:
+    """Least-squares residual of z after removing a quadratic in the sample index."""
+    n = z.shape[0]
+    t = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
+    p2 = t * t
+    p2 -= p2.mean()                      # 1, t, p2 are orthogonal on the symmetric grid
+    r = z - z.mean()
+    tt = float(np.dot(t, t))
+    if tt > 0:
+        r -= (float(np.dot(r, t)) / tt) * t
+    pp = float(np.dot(p2, p2))
+    if pp > 0:
+        r -= (float(np.dot(r, p2)) / pp) * p2
+    return r
+
+
+def noise_id(x: np.ndarray, m: int, *, dmax: int = 2) -> int | None:
+    """Power-law noise exponent alpha at averaging factor m by the lag-1 autocorrelation.
+
+    Riley & Greenhall (2004); NIST SP 1065 sec. 5.6: the phase record is decimated by m and its
+    quadratic trend removed; it is differenced d = 0, 1, ... times until
+    ``delta = r1 / (1 + r1) < 0.25`` (r1: lag-1 autocorrelation) or d = dmax; then
+    ``alpha = -2 delta - 2 d + 2`` and the integer type is ``-round(2 delta) - 2 d + 2``
+    (2 white PM, 1 flicker PM, 0 white FM, -1 flicker FM, -2 random walk FM, ...).
+
+    Parameters
+    ----------
+    x : ndarray, shape (N,)
+        Phase (angle) record.
+    m : int
+        Averaging factor.
+    dmax : int
+        Largest number of differences: 2 for the Allan family, 3 for the Hadamard family.
+
+    Returns
+    -------
+    int or None
+        The integer alpha, or None when fewer than 30 decimated points are available (or the
+        record is constant) so that the method does not apply.  At most the first 2^20
+        decimated points are used (the lag-1 ACF is then known to ~1e-3, far finer than the
+        0.25 steps between noise types).
+    """
+    z = np.asarray(x, dtype=np.float64)[:: int(m)][:_NOISE_ID_MAX]
+    if z.shape[0] < _NOISE_ID_MIN:
+        return None
+    z = _detrend_quadratic(z)
+    d = 0
+    while True:
+        r1 = _lag1_acf(z)
+        if not math.isfinite(r1) or r1 <= -1.0:
+            return None
+        delta = r1 / (1.0 + r1)
+        if delta < 0.25 or d >= dmax:
+            return int(-np.round(2.0 * delta) - 2 * d + 2)
+        z = np.diff(z)
+        d += 1
+        if z.shape[0] < 3:
+            return None
+
+
+def _alpha_range(d: int) -> tuple[int, int]:
+    """Valid alpha for difference order d: alpha + 2 d > 1, and -4 <= alpha <= 2."""
+    return max(2 - 2 * d, -4), 2
+
+
+def _identify(kind: str, x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """alpha (k, c) for every m and column; unidentifiable taus carry the previous type."""
+    d = _KIND_INFO[kind][0]
+    dmax = 3 if d == 3 else 2
+    lo, hi = _alpha_range(d)
+    lo = max(lo, -2) if d == 2 else lo
+    out = np.empty((m.size, x.shape[1]), dtype=np.int64)
+    for j in range(x.shape[1]):
+        col = np.ascontiguousarray(x[:, j])
+        prev: int | None = None
+        ids: list[int | None] = []
+        for mm in m.tolist():
+            a = noise_id(col, mm, dmax=dmax)
+            if a is None:
+                a = prev
+            else:
+                prev = a
+            ids.append(a)
+        first = next((a for a in ids if a is not None), _DEFAULT_ALPHA)
+        vals = [first if a is None else a for a in ids]
+        out[:, j] = np.clip(vals, lo, hi)
+    return out
+
+
+def _alpha_array(noise_type: Any, k: int, c: int, d: int) -> np.ndarray:
+    lo, hi = _alpha_range(d)
+    a = np.asarray(noise_type)
+    if a.dtype.kind == "b" or a.dtype.kind not in "iuf":
+        raise ValueError(f"noise_type must be None, an int alpha or an array of ints, got "
+                         f"{noise_type!r}")
+    if not np.all(np.isfinite(a)) or not np.all(np.round(a) == a):
+        raise ValueError("noise_type must contain integer alphas")
+    a = a.astype(np.int64)
+    if a.ndim == 0:
+        a = np.full((k, c), int(a))
+    elif a.shape == (k,):
+        a = np.repeat(a[:, None], c, axis=1)
+    elif a.shape == (k, c):
+        a = a.copy()
+    else:
+        raise ValueError(f"noise_type array must have shape ({k},) or ({k}, {c}), "
+                         f"got {a.shape}")
+    if np.any(a < lo) or np.any(a > hi):
+        raise ValueError(f"noise_type alpha must be in {lo}..{hi} for difference order {d} "
+                         f"(alpha + 2d > 1), got {np.unique(a).tolist()}")
+    return a
+
+
+# --------------------------------------------------------------------------------------------
+# equivalent degrees of freedom (Greenhall & Riley 2003)
+# --------------------------------------------------------------------------------------------
+# Table 1 (modified variances, F = 1): (a0, a1) for alpha = 2, 1, ..., -4 and d = 1, 2, 3
+_GR_TABLE1 = {
+    2: ((2 / 3, 1 / 3), (7 / 9, 1 / 2), (22 / 25, 2 / 3)),
+    1: ((0.840, 0.345), (0.997, 0.616), (1.141, 0.843)),
+    0: ((1.079, 0.368), (1.033, 0.607), (1.184, 0.848)),
+    -1: (None, (1.048, 0.534), (1.180, 0.816)),
+    -2: (None, (1.302, 0.535), (1.175, 0.777)),
+    -3: (None, None, (1.194, 0.703)),
+    -4: (None, None, (1.489, 0.702)),
+}
+# Table 2 (unmodified variances, F = m, alpha <= 1)
+_GR_TABLE2 = {
+    1: ((78.6, 25.2), (790.0, 410.0), (9950.0, 6520.0)),
+    0: ((2 / 3, 1 / 6), (2 / 3, 1 / 3), (7 / 9, 1 / 2)),
+    -1: (None, (0.852, 0.375), (0.997, 0.617)),
+    -2: (None, (1.079, 0.368), (1.033, 0.607)),
+    -3: (None, None, (1.053, 0.553)),
+    -4: (None, None, (1.302, 0.535)),
+}
+# Table 3 (unmodified, alpha = 1): (b0, b1) for d = 1, 2, 3
+_GR_TABLE3 = ((6.0, 4.0), (15.23, 12.0), (47.8, 40.0))
+_J_MAX = 100
+
+
+def _table_row(table: dict, alpha: int, d: int) -> tuple[float, float]:
+    row = table.get(alpha, (None, None, None))[d - 1]
+    if row is None:
+        raise ValueError(f"no Greenhall table entry for alpha={alpha}, d={d}")
+    return row
+
+
+def _sw(t: np.ndarray, alpha: int) -> np.ndarray:
+    """Greenhall's generalised autocovariance sw(t) of the power-law phase (his eq. 7)."""
+    at = np.abs(t)
+    if alpha in (1, -1, -3):
+        lg = np.zeros_like(at)
+        np.log(at, out=lg, where=at > 0)     # t^k ln|t| -> 0 at t = 0
+        if alpha == 1:
+            return at**2 * lg
+        if alpha == -1:
+            return -(at**4) * lg
+        return at**6 * lg
+    if alpha == 2:
+        return -at
+    if alpha == 0:
+        return at**3
+    if alpha == -2:
+        return -(at**5)
+    if alpha == -4:
+        return at**7
+    raise ValueError(f"alpha must be an integer in -4..2, got {alpha}")
+
+
+def _sx(t: np.ndarray, f: float, alpha: int) -> np.ndarray:
+    """Greenhall eq. 8: F^2 [2 sw(t) - sw(t - 1/F) - sw(t + 1/F)]; sw(t, alpha+2) for F = inf."""
+    if math.isinf(f):
+        return _sw(t, alpha + 2)
+    h = 1.0 / f
+    val = f * f * (2.0 * _sw(t, alpha) - _sw(t - h, alpha) - _sw(t + h, alpha))
+    if alpha == 1 and f > 1e3:
+        # the second difference above loses ~log10(F^2) digits; for |t| >> h use its Taylor
+        # series -sw''(t) - h^2 sw''''(t)/12 with sw = t^2 ln|t|: sw'' = 2 ln|t| + 3,
+        # sw'''' = -2 / t^2 (remainder O(h^4 / t^4))
+        at = np.abs(t)
+        big = at >= 0.5
+        if np.any(big):
+            tb = at[big]
+            val = np.array(val, dtype=np.float64, copy=True)
+            val[big] = -(2.0 * np.log(tb) + 3.0) + h * h / (6.0 * tb * tb)
+    return val
+
+
+def _sz(t: np.ndarray, f: float, alpha: int, d: int) -> np.ndarray:
+    """Greenhall eq. 9: the d-th central difference (binomial weights) of sx at unit lag."""
+    total = np.zeros_like(t, dtype=np.float64)
+    for k in range(-d, d + 1):
+        total = total + ((-1) ** k) * math.comb(2 * d, d + k) * _sx(t + k, f, alpha)
+    return total
+
+
+def _basic_sum(j: int, mm: float, s: float, f: float, alpha: int, d: int) -> float:
+    """Greenhall eq. 10: BasicSum(J, M, S, F, alpha, d), all sz evaluated in one call."""
+    jj = np.arange(j + 1, dtype=np.float64)
+    z = _sz(jj / s, f, alpha, d)
+    z2 = z * z
+    w = 2.0 * (1.0 - jj / mm)
+    w[0] = 1.0
+    w[j] = 1.0 - j / mm
+    return float(np.dot(w, z2))
+
+
+def _sz0_sq(f: float, alpha: int, d: int) -> float:
+    return float(_sz(np.zeros(1), f, alpha, d)[0]) ** 2
+
+
+def greenhall_edf(alpha: int, d: int, m: int, F: float, S: float, N: int) -> float:
+    """Equivalent degrees of freedom of a finite-difference stability variance.
+
+    C. A. Greenhall and W. J. Riley, "Uncertainty of stability variances based on finite
+    differences", Proc. 35th PTTI, 2003 (the algorithm of its sec. 5, cases 1-4, Tables 1-3;
+    NIST SP 1065 sec. 5.3.3).
+
+    Parameters
+    ----------
+    alpha : int
+        Power-law noise exponent of the fractional frequency / rate, -4..2, with alpha + 2d > 1.
+    d : int
+        Difference order: 1 (first difference), 2 (Allan), 3 (Hadamard).
+    m : int
+        Averaging factor (tau = m tau0).
+    F : float
+        Filter factor: ``F = m`` for the unmodified variances, ``F = 1`` for the modified
+        variance (MVAR, TVAR); ``math.inf`` is accepted.
+    S : float
+        Stride factor, estimator stride = tau / S: ``S = m`` for the fully overlapping
+        estimators (oadev, mdev, tdev, ohdev), ``S = 1`` for the non-overlapping ones (adev,
+        hdev, whose stride is m).  Note that docs/API.md labels the overlapping cases "S=1";
+        Greenhall's definition (used here) is stride = tau / S.
+    N : int
+        Number of phase points.
+
+    Returns
+    -------
+    float
+        The EDF.
+
+    Examples
+    --------
+    oadev: ``greenhall_edf(a, 2, m, m, m, N)``; adev: ``greenhall_edf(a, 2, m, m, 1, N)``;
+    mdev/tdev: ``greenhall_edf(a, 2, m, 1, m, N)``; ohdev: ``greenhall_edf(a, 3, m, m, m, N)``;
+    hdev: ``greenhall_edf(a, 3, m, m, 1, N)``.
+    """
+    alpha = int(alpha)
+    d = int(d)
+    if d not in (1, 2, 3):
+        raise ValueError(f"difference order d must be 1, 2 or 3, got {d}")
+    if not -4 <= alpha <= 2 or alpha + 2 * d <= 1:
+        raise ValueError(f"alpha must be in -4..2 with alpha + 2d > 1, got alpha={alpha}, d={d}")
+    if m < 1 or S <= 0 or F <= 0:
+        raise ValueError(f"m, F and S must be positive, got m={m}, F={F}, S={S}")
+    # F = 1 with m = 1 is both the modified and the unmodified variance; Greenhall's cases give
+    # the same answer for it, the unmodified branch is used
+    modified = (not math.isinf(F)) and F == 1 and m > 1
+    el = m / F + m * d
+    if N < el:
+        raise ValueError(f"N = {N} phase points is shorter than the filter length {el}")
+    big_m = 1 + math.floor(S * (N - el) / m)
+    j = min(big_m, (d + 1) * S)
+    j = int(math.floor(j)) if not float(j).is_integer() else int(j)
+    r = big_m / S
+    if modified:
+        if j <= _J_MAX:
+            inv = _basic_sum(j, big_m, S, 1.0, alpha, d) / (
+                _sz0_sq(1.0, alpha, d) * big_m)
+        elif r > d + 1:
+            a0, a1 = _table_row(_GR_TABLE1, alpha, d)
+            inv = (a0 - a1 / r) / r
+        else:
+            mp = _J_MAX / r
+            inv = _basic_sum(_J_MAX, _J_MAX, mp, 1.0, alpha, d) / (
+                _sz0_sq(1.0, alpha, d) * _J_MAX)
+        return 1.0 / inv
+    if alpha <= 0:
+        if j <= _J_MAX:
+            fp = float(m) if m * (d + 1) <= _J_MAX else math.inf
+            inv = _basic_sum(j, big_m, S, fp, alpha, d) / (
+                _sz0_sq(fp, alpha, d) * big_m)
+        elif r > d + 1:
+            a0, a1 = _table_row(_GR_TABLE2, alpha, d)
+            inv = (a0 - a1 / r) / r
+        else:
+            mp = _J_MAX / r
+            inv = _basic_sum(_J_MAX, _J_MAX, mp, math.inf, alpha, d) / (
+                _sz0_sq(math.inf, alpha, d) * _J_MAX)
+        return 1.0 / inv
+    if alpha == 1:
+        if j <= _J_MAX:
+            inv = _basic_sum(j, big_m, S, float(m), 1, d) / (
+                _sz0_sq(float(m), 1, d) * big_m)
+        elif r > d + 1:
+            a0, a1 = _table_row(_GR_TABLE2, 1, d)
+            b0, b1 = _GR_TABLE3[d - 1]
+            inv = (a0 - a1 / r) / ((b0 + b1 * math.log(m)) ** 2 * r)
+        else:
+            mp = _J_MAX / r
+            b0, b1 = _GR_TABLE3[d - 1]
+            inv = _basic_sum(_J_MAX, _J_MAX, mp, mp, 1, d) / (
+                (b0 + b1 * math.log(m)) ** 2 * _J_MAX)
+        return 1.0 / inv
+    # alpha == 2, unmodified: 1/edf = (1/M) sum_{|k| < K} (1 - |k|/r) (C(2d, d-k)/C(2d, d))^2,
+    # K = ceil(r); for K > d this is (a0 - a1/r)/M, a0 = C(4d, 2d)/C(2d, d)^2, a1 = d/2
+    kk = math.ceil(r)
+    c0 = math.comb(2 * d, d)
+    acc = 1.0
+    for k in range(1, min(kk - 1, d) + 1):
+        acc += 2.0 * (1.0 - k / r) * (math.comb(2 * d, d - k) / c0) ** 2
+    return big_m / acc
+
+
+def _edf_for(kind: str, alpha: int, m: int, n_phase: int) -> float:
+    d, overlapping, modified = _KIND_INFO[kind]
+    f = 1 if modified else m
+    s = m if overlapping else 1
+    return greenhall_edf(alpha, d, m, f, s, n_phase)
+
+
+def _edf_table(kind: str, alpha: np.ndarray, m: np.ndarray, n_phase: int) -> np.ndarray:
+    out = np.empty(alpha.shape, dtype=np.float64)
+    cache: dict[tuple[int, int], float] = {}
+    for i, mm in enumerate(m.tolist()):
+        for j in range(alpha.shape[1]):
+            key = (int(alpha[i, j]), mm)
+            if key not in cache:
+                cache[key] = _edf_for(kind, key[0], mm, n_phase)
+            out[i, j] = cache[key]
+    return out
+
+
+def confidence_bounds(dev: Any, edf: Any, confidence: float = 0.683
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Chi-square confidence interval of a deviation (NIST SP 1065 eq. 45).
+
+    ``lo = dev * sqrt(edf / chi2_{(1+p)/2}(edf))``, ``hi = dev * sqrt(edf / chi2_{(1-p)/2}(edf))``
+    with ``p = confidence``: a two-sided interval, probability ``(1-p)/2`` in each tail.
+
+    Parameters
+    ----------
+    dev : array_like
+        Deviations (any units).
+    edf : array_like
+        Equivalent degrees of freedom (> 0), broadcastable against ``dev``.
+    confidence : float
+        Two-sided confidence level in (0, 1); default 0.683.
+
+    Returns
+    -------
+    lo, hi : ndarray
+        Lower and upper bounds, same units as ``dev``.
+    """
+    p = _check_confidence(confidence)
+    dv = np.asarray(dev, dtype=np.float64)
+    e = np.asarray(edf, dtype=np.float64)
+    if np.any(~(e > 0)):
+        raise ValueError("edf must be > 0")
+    q_hi = stats.chi2.ppf(0.5 * (1.0 + p), e)
+    q_lo = stats.chi2.ppf(0.5 * (1.0 - p), e)
+    lo = dv * np.sqrt(e / q_hi)
+    hi = dv * np.sqrt(e / q_lo)
+    return np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------------------------
+# public deviations
+# --------------------------------------------------------------------------------------------
+def _deviation(kind: str, data: Any, fs: float, taus: TauSpec, data_type: str,
+               noise_type: Any, confidence: float, axis: int) -> AllanResult:
+    fs = _check_fs(fs)
+    conf = _check_confidence(confidence)
+    if data_type not in ("rate", "phase"):
+        raise ValueError(f"data_type must be 'rate' or 'phase', got {data_type!r}")
+    arr, one_d = _as_2d(data, axis)
+    m = tau_grid(arr.shape[0], fs, taus, kind=kind, data_type=data_type)
+    x = _phase_from(arr, fs, data_type)
+    var, cnt = _variances(kind, x, m, fs)
+    d = _KIND_INFO[kind][0]
+    if noise_type is None:
+        alpha = _identify(kind, x, m)
+    else:
+        alpha = _alpha_array(noise_type, m.size, x.shape[1], d)
+    edf = _edf_table(kind, alpha, m, x.shape[0])
+    dev = np.sqrt(np.maximum(var, 0.0))
+    lo, hi = confidence_bounds(dev, edf, conf)
+    if one_d:
+        dev, edf, lo, hi = dev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0]
+    return AllanResult(kind=kind, fs=fs, m=m, tau=m / fs, dev=dev, n=cnt, edf=edf, lo=lo,
+                       hi=hi, confidence=conf)
+
+
+
+
+def adev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
+         noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
+    """Non-overlapping Allan deviation (NIST SP 1065 eq. 7; IEEE Std 952 C.1).
+
+    AVAR(tau) = 1/(2 tau^2 n) sum_{j=0}^{n-1} (x[jm+2m] - 2x[jm+m] + x[jm])^2, n = (N-1)//m - 1.
+    EDF: Greenhall with d = 2, F = m and S = 1 (Greenhall's stride factor: the estimator stride
+    is tau/S = m samples, i.e. non-overlapping).
+
+    Parameters
+    ----------
+    data : array_like, shape (N,) or (N, c)
+        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
+        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
+    fs : float
+        Sample rate in Hz (tau0 = 1/fs).
+    taus : str, int or array_like
+        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
+        of averaging times in seconds; see :func:`tau_grid`.
+    data_type : {'rate', 'phase'}
+        Rate samples are integrated to the phase with their mean removed (exact for every
+        deviation); phase samples have their end-to-end linear trend removed (also exact).
+    noise_type : None, int or array_like
+        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
+        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
+        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
+        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
+        decimated points take the type of the nearest shorter identified tau (white rate noise
+        if none).  With few decimated points (below ~100) the identification is itself
+        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
+        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        taus; an array has shape (k,) or (k, c).
+    confidence : float
+        Two-sided confidence level of ``[lo, hi]``, default 0.683.
+    axis : int
+        Sample axis of ``data``.
+
+    Returns
+    -------
+    AllanResult
+        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
+        chi-square interval on the deviation with Greenhall's EDF.
+
+    Raises
+    ------
+    ValueError
+        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
+        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
+    """
+    return _deviation("adev", data, fs, taus, data_type, noise_type, confidence, axis)
+
+
+def oadev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
+          noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
+    """Overlapping Allan deviation (NIST SP 1065 eq. 11; the paper's eq. 2).
+
+    AVAR(tau) = 1/(2 tau^2 (N-2m)) sum_{k=0}^{N-2m-1} (x[k+2m] - 2x[k+m] + x[k])^2, from the
+    integrated angle x (the sums come from :func:`oavar_sums`).  EDF: Greenhall with d = 2,
+    F = m, S = m (stride 1).
+
+    Parameters
+    ----------
+    data : array_like, shape (N,) or (N, c)
+        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
+        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
+    fs : float
+        Sample rate in Hz (tau0 = 1/fs).
+    taus : str, int or array_like
+        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
+        of averaging times in seconds; see :func:`tau_grid`.
+    data_type : {'rate', 'phase'}
+        Rate samples are integrated to the phase with their mean removed (exact for every
+        deviation); phase samples have their end-to-end linear trend removed (also exact).
+    noise_type : None, int or array_like
+        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
+        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
+        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
+        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
+        decimated points take the type of the nearest shorter identified tau (white rate noise
+        if none).  With few decimated points (below ~100) the identification is itself
+        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
+        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        taus; an array has shape (k,) or (k, c).
+    confidence : float
+        Two-sided confidence level of ``[lo, hi]``, default 0.683.
+    axis : int
+        Sample axis of ``data``.
+
+    Returns
+    -------
+    AllanResult
+        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
+        chi-square interval on the deviation with Greenhall's EDF.
+
+    Raises
+    ------
+    ValueError
+        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
+        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
+    """
+    return _deviation("oadev", data, fs, taus, data_type, noise_type, confidence, axis)
+
+
+def mdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
+         noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
+    """Modified Allan deviation (NIST SP 1065 eq. 14).
+
+    MVAR(tau) = 1/(2 m^2 tau^2 n) sum_j (sum_{i=j}^{j+m-1} x[i+2m] - 2x[i+m] + x[i])^2,
+    n = N - 3m + 1.  EDF: Greenhall with d = 2, F = 1, S = m.
+
+    Parameters
+    ----------
+    data : array_like, shape (N,) or (N, c)
+        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
+        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
+    fs : float
+        Sample rate in Hz (tau0 = 1/fs).
+    taus : str, int or array_like
+        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
+        of averaging times in seconds; see :func:`tau_grid`.
+    data_type : {'rate', 'phase'}
+        Rate samples are integrated to the phase with their mean removed (exact for every
+        deviation); phase samples have their end-to-end linear trend removed (also exact).
+    noise_type : None, int or array_like
+        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
+        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
+        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
+        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
+        decimated points take the type of the nearest shorter identified tau (white rate noise
+        if none).  With few decimated points (below ~100) the identification is itself
+        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
+        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        taus; an array has shape (k,) or (k, c).
+    confidence : float
+        Two-sided confidence level of ``[lo, hi]``, default 0.683.
+    axis : int
+        Sample axis of ``data``.
+
+    Returns
+    -------
+    AllanResult
+        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
+        chi-square interval on the deviation with Greenhall's EDF.
+
+    Raises
+    ------
+    ValueError
+        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
+        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
+    """
+    return _deviation("mdev", data, fs, taus, data_type, noise_type, confidence, axis)
+
+
+def hdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
+         noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
+    """Non-overlapping Hadamard deviation (NIST SP 1065 eq. 18).
+
+    HVAR(tau) = 1/(6 tau^2 n) sum_j (x[jm+3m] - 3x[jm+2m] + 3x[jm+m] - x[jm])^2,
+    n = (N-1)//m - 2.  EDF: Greenhall with d = 3, F = m, S = 1.
+
+    Parameters
+    ----------
+    data : array_like, shape (N,) or (N, c)
+        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
+        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
+    fs : float
+        Sample rate in Hz (tau0 = 1/fs).
+    taus : str, int or array_like
+        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
+        of averaging times in seconds; see :func:`tau_grid`.
+    data_type : {'rate', 'phase'}
+        Rate samples are integrated to the phase with their mean removed (exact for every
+        deviation); phase samples have their end-to-end linear trend removed (also exact).
+    noise_type : None, int or array_like
+        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
+        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
+        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
+        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
+        decimated points take the type of the nearest shorter identified tau (white rate noise
+        if none).  With few decimated points (below ~100) the identification is itself
+        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
+        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        taus; an array has shape (k,) or (k, c).
+    confidence : float
+        Two-sided confidence level of ``[lo, hi]``, default 0.683.
+    axis : int
+        Sample axis of ``data``.
+
+    Returns
+    -------
+    AllanResult
+        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
+        chi-square interval on the deviation with Greenhall's EDF.
+
+    Raises
+    ------
+    ValueError
+        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
+        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
+    """
+    return _deviation("hdev", data, fs, taus, data_type, noise_type, confidence, axis)
+
+
+def ohdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
+          noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
+    """Overlapping Hadamard deviation (NIST SP 1065 eq. 20).
+
+    HVAR(tau) = 1/(6 tau^2 (N-3m)) sum_k (x[k+3m] - 3x[k+2m] + 3x[k+m] - x[k])^2.
+    EDF: Greenhall with d = 3, F = m, S = m.
+
+    Parameters
+    ----------
+    data : array_like, shape (N,) or (N, c)
+        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
+        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
+    fs : float
+        Sample rate in Hz (tau0 = 1/fs).
+    taus : str, int or array_like
+        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
+        of averaging times in seconds; see :func:`tau_grid`.
+    data_type : {'rate', 'phase'}
+        Rate samples are integrated to the phase with their mean removed (exact for every
+        deviation); phase samples have their end-to-end linear trend removed (also exact).
+    noise_type : None, int or array_like
+        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
+        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
+        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
+        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
+        decimated points take the type of the nearest shorter identified tau (white rate noise
+        if none).  With few decimated points (below ~100) the identification is itself
+        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
+        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        taus; an array has shape (k,) or (k, c).
+    confidence : float
+        Two-sided confidence level of ``[lo, hi]``, default 0.683.
+    axis : int
+        Sample axis of ``data``.
+
+    Returns
+    -------
+    AllanResult
+        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
+        chi-square interval on the deviation with Greenhall's EDF.
+
+    Raises
+    ------
+    ValueError
+        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
+        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
+    """
+    return _deviation("ohdev", data, fs, taus, data_type, noise_type, confidence, axis)
+
+
+def tdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
+         noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
+    """Time deviation (NIST SP 1065 eq. 15): TDEV = tau / sqrt(3) * MDEV.
+
+    For rate input in rad/s this is an angle deviation in rad.  EDF as for MDEV (d = 2,
+    F = 1, S = m).
+
+    Parameters
+    ----------
+    data : array_like, shape (N,) or (N, c)
+        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
+        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
+    fs : float
+        Sample rate in Hz (tau0 = 1/fs).
+    taus : str, int or array_like
+        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
+        of averaging times in seconds; see :func:`tau_grid`.
+    data_type : {'rate', 'phase'}
+        Rate samples are integrated to the phase with their mean removed (exact for every
+        deviation); phase samples have their end-to-end linear trend removed (also exact).
+    noise_type : None, int or array_like
+        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
+        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
+        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
+        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
+        decimated points take the type of the nearest shorter identified tau (white rate noise
+        if none).  With few decimated points (below ~100) the identification is itself
+        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
+        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        taus; an array has shape (k,) or (k, c).
+    confidence : float
+        Two-sided confidence level of ``[lo, hi]``, default 0.683.
+    axis : int
+        Sample axis of ``data``.
+
+    Returns
+    -------
+    AllanResult
+        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
+        chi-square interval on the deviation with Greenhall's EDF.
+
+    Raises
+    ------
+    ValueError
+        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
+        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
+    """
+    return _deviation("tdev", data, fs, taus, data_type, noise_type, confidence, axis)
+
+
+
+
+# --------------------------------------------------------------------------------------------
+# streaming entry point
+# --------------------------------------------------------------------------------------------
+def _slope_alpha(tau: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """alpha from the local log-log slope mu of AVAR: alpha = -mu - 1, rounded, clipped -2..2."""
+    k, c = var.shape
+    out = np.full((k, c), _DEFAULT_ALPHA, dtype=np.int64)
+    if k < 2:
+        return out
+    lt = np.log(tau)
+    for j in range(c):
+        v = var[:, j]
+        ok = v > 0
+        if ok.sum() < 2:
+            continue
+        lv = np.log(v[ok])
+        mu = np.gradient(lv, lt[ok])
+        a = np.clip(np.round(-mu - 1.0), -2, 2).astype(np.int64)
+        out[ok, j] = a
+    return out
+
+
+def oadev_from_sums(fs: float, m: Any, sumsq: Any, count: Any, *, n_samples: int,
+                    alpha: Any = None, confidence: float = 0.683) -> AllanResult:
+    """Overlapping Allan deviation from (pooled) sums of squared second differences.
+
+    AVAR(tau) = sumsq / (2 tau^2 count), tau = m / fs; the EDF is Greenhall's (d = 2, F = m,
+    S = m) with N = ``n_samples + 1`` phase points; the interval is the chi-square one of
+    :func:`confidence_bounds`.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate in Hz.
+    m : array_like of int, shape (k,)
+        Averaging factors.
+    sumsq : array_like, shape (k,) or (k, c)
+        Sums of squared second differences of the angle (units of angle squared), as returned
+        by :func:`oavar_sums`, possibly summed over several windows.
+    count : array_like of int, shape (k,)
+        Number of terms in each sum (>= 1).
+    n_samples : int
+        Number of rate samples behind the sums (pooled windows: the total accepted samples);
+        Greenhall's N is taken as ``n_samples + 1`` (the phase points of one record).
+    alpha : None, int or array_like
+        Noise exponent for the EDF.  None: from the local log-log slope mu of the AVAR curve
+        (central differences, one-sided at the ends), ``alpha = round(-mu - 1)`` clipped to the
+        integers -2..2 (SP 1065 Table 5: mu = -alpha - 1; a slope of -2 maps to alpha = 1,
+        white and flicker angle noise are not separable by the slope); a single point gets
+        alpha = 0.  An int or an array of shape (k,) / (k, c) is used as given.
+    confidence : float
+        Two-sided confidence level, default 0.683.
+
+    Returns
+    -------
+    AllanResult
+        ``kind='oadev'``.
+    """
+    fs = _check_fs(fs)
+    conf = _check_confidence(confidence)
+    mi = np.atleast_1d(np.asarray(m))
+    if mi.ndim != 1 or mi.size == 0 or not np.all(np.round(mi) == mi) or np.any(mi < 1):
+        raise ValueError("m must be a non-empty 1-D array of integer averaging factors >= 1")
+    mi = mi.astype(np.int64)
+    s = np.asarray(sumsq, dtype=np.float64)
+    one_d = s.ndim == 1
+    s2 = s[:, None] if one_d else s
+    if s2.ndim != 2 or s2.shape[0] != mi.size:
+        raise ValueError(f"sumsq must have shape ({mi.size},) or ({mi.size}, c), got {s.shape}")
+    if np.any(~np.isfinite(s2)) or np.any(s2 < 0):
+        raise ValueError("sumsq must be finite and >= 0")
+    cnt = np.atleast_1d(np.asarray(count))
+    if cnt.shape != mi.shape or not np.all(np.round(cnt) == cnt):
+        raise ValueError(f"count must be an integer array of shape ({mi.size},)")
+    cnt = cnt.astype(np.int64)
+    if np.any(cnt < 1):
+        raise ValueError("count must be >= 1 for every averaging factor")
+    n_phase = int(n_samples) + 1
+    if np.any(n_phase < 2 * mi + 1):
+        raise ValueError(f"n_samples = {n_samples} is too short for averaging factor "
+                         f"{int(mi.max())} (need n_samples >= 2m)")
+    tau = mi / fs
+    var = s2 / (2.0 * tau[:, None] ** 2 * cnt[:, None])
+    if alpha is None:
+        al = _slope_alpha(tau, var)
+    else:
+        al = _alpha_array(alpha, mi.size, s2.shape[1], 2)
+    edf = _edf_table("oadev", al, mi, n_phase)
+    dev = np.sqrt(var)
+    lo, hi = confidence_bounds(dev, edf, conf)
+    if one_d:
+        dev, edf, lo, hi = dev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0]
+    return AllanResult(kind="oadev", fs=fs, m=mi, tau=tau, dev=dev, n=cnt, edf=edf, lo=lo,
+                       hi=hi, confidence=conf)
+
+
+# --------------------------------------------------------------------------------------------
+# the paper's eq. 4 (reference implementations, O(N m) per m)
+# --------------------------------------------------------------------------------------------
+def _rate_ref_prep(rate: Any, fs: float, m: Any) -> tuple[np.ndarray, bool, np.ndarray]:
+    _check_fs(fs)
+    arr, one_d = _as_2d(rate, 0, "rate")
+    mi = np.atleast_1d(np.asarray(m))
+    if mi.ndim != 1 or not np.all(np.round(mi) == mi) or np.any(mi < 1):
+        raise ValueError("m must be integer averaging factors >= 1")
+    mi = mi.astype(np.int64)
+    if np.any(arr.shape[0] - 2 * mi + 1 < 1):
+        raise ValueError(f"averaging factor too large for {arr.shape[0]} rate samples "
+                         "(need N - 2m + 1 >= 1)")
+    return arr, one_d, mi
+
+
+def oadev_rate_corrected(rate: Any, fs: float, m: Any) -> np.ndarray:
+    """Overlapping Allan deviation straight from the rate samples: the paper's eq. 4, corrected.
+
+    AVAR(tau) = 1/(2 m^2 (N-2m+1)) sum_{j=0}^{N-2m} [ sum_{k=j}^{j+m-1} (y[k+m] - y[k]) ]^2
+    with raw rate samples y (N of them) — the *square of the inner sum*, NIST SP 1065 eq. 9.
+    It equals the angle form (eq. 2, :func:`oadev`) exactly; here it is evaluated literally
+    with an O(N m) moving-window sum, as a reference only.
+
+    Parameters
+    ----------
+    rate : array_like, shape (N,) or (N, c)
+        Rate samples (rad/s, m/s^2, fractional frequency).
+    fs : float
+        Sample rate in Hz (not needed by the formula; checked for consistency of the API).
+    m : int or array_like of int, shape (k,)
+        Averaging factors.
+
+    Returns
+    -------
+    ndarray, shape (k,) or (k, c)
+        Deviations in units of the rate.
+    """
+    arr, one_d, mi = _rate_ref_prep(rate, fs, m)
+    y = arr - arr.mean(axis=0)
+    n = y.shape[0]
+    out = np.empty((mi.size, y.shape[1]))
+    for i, mm in enumerate(mi.tolist()):
+        dy = y[mm:] - y[:-mm]                         # (N - m, c): y[k+m] - y[k]
+        win = np.lib.stride_tricks.sliding_window_view(dy, mm, axis=0)  # (N-2m+1, c, m)
+        inner = win.sum(axis=-1)                      # sum_{k=j}^{j+m-1}
+        cnt = n - 2 * mm + 1
+        out[i] = np.sqrt(np.sum(inner * inner, axis=0) / (2.0 * mm * mm * cnt))
+    return out[:, 0] if one_d else out
+
+
+def oadev_rate_printed(rate: Any, fs: float, m: Any) -> np.ndarray:
+    """The paper's eq. 4 *as printed*: a sum of squares instead of the square of the sum.
+
+    "AVAR" = 1/(2 m^2 (N-2m+1)) sum_{j=0}^{N-2m} sum_{k=j}^{j+m-1} (y[k+m] - y[k])^2 with raw
+    rate samples (the averaging bars dropped, as the paper's authors note).  This is NOT the
+    Allan variance: its expectation happens to agree for white rate noise (sigma^2 / m), but
+    every realisation differs, and for correlated noise it is wrong (a rate ramp R gives
+    R^2 tau tau0 / 2 instead of R^2 tau^2 / 2).  Kept to document the misprint.
+
+    Parameters
+    ----------
+    rate : array_like, shape (N,) or (N, c)
+        Rate samples.
+    fs : float
+        Sample rate in Hz (unused by the formula).
+    m : int or array_like of int, shape (k,)
+        Averaging factors.
+
+    Returns
+    -------
+    ndarray, shape (k,) or (k, c)
+        Square root of the printed expression.
+    """
+    arr, one_d, mi = _rate_ref_prep(rate, fs, m)
+    y = arr - arr.mean(axis=0)
+    n = y.shape[0]
+    out = np.empty((mi.size, y.shape[1]))
+    for i, mm in enumerate(mi.tolist()):
+        dy = y[mm:] - y[:-mm]
+        win = np.lib.stride_tricks.sliding_window_view(dy * dy, mm, axis=0)
+        cnt = n - 2 * mm + 1
+        out[i] = np.sqrt(win.sum(axis=-1).sum(axis=0) / (2.0 * mm * mm * cnt))
+    return out[:, 0] if one_d else out

@@ -1,0 +1,36 @@
+"""LSM9DS1 9-axis IMU: register map, bus, simulated chip and driver logic (no ROS imports).
+
+- :mod:`~allan_ros.lsm9ds1.registers`: register map, codes and scales (ST DocID025715 Rev 2).
+- :mod:`~allan_ros.lsm9ds1.bus`: the :class:`Bus` protocol and :class:`SMBus2Bus` (Linux I2C
+  through ``smbus2``, imported lazily).
+- :mod:`~allan_ros.lsm9ds1.sim`: :class:`SimulatedLSM9DS1`, a register-level model of the chip.
+- :mod:`~allan_ros.lsm9ds1.driver`: :class:`LSM9DS1Driver` with :class:`DriverConfig`,
+  :class:`DriverReading` and :class:`DriverCounters`.
+"""
+
+from __future__ import annotations
+
+from allan_ros.lsm9ds1.bus import Bus, SMBus2Bus
+from allan_ros.lsm9ds1.driver import (
+    BusError,
+    DeviceNotFoundError,
+    DriverConfig,
+    DriverCounters,
+    DriverReading,
+    LSM9DS1Driver,
+    LSM9DS1Error,
+)
+from allan_ros.lsm9ds1.sim import SimulatedLSM9DS1
+
+__all__ = [
+    "Bus",
+    "BusError",
+    "DeviceNotFoundError",
+    "DriverConfig",
+    "DriverCounters",
+    "DriverReading",
+    "LSM9DS1Driver",
+    "LSM9DS1Error",
+    "SMBus2Bus",
+    "SimulatedLSM9DS1",
+]

@@ -1,0 +1,776 @@
+"""LSM9DS1 driver logic: initialisation, FIFO drain, SI scaling, stamps, fault handling.
+
+No ROS here: the ROS node wraps :class:`LSM9DS1Driver`, calling :meth:`LSM9DS1Driver.read`
+from a timer and publishing :attr:`DriverReading.imu` (REP-103 SI units) and the magnetometer,
+temperature and counters. DS below is ST DocID025715 Rev 2 (November 2014).
+
+Timestamps
+----------
+The chip stamps nothing; the driver knows only *when* it drained the FIFO. Each drain of ``m``
+samples at read time ``t_r`` (the midpoint of the FIFO_SRC transfer) says that the newest of
+them was taken within the last sample period, on average ``T/2`` before ``t_r``. The driver
+keeps a sample-clock model ``t_i = t_ref + (i - i_ref) T`` and corrects it with a second-order
+phase-locked loop (natural period ``tau``, damping 1/sqrt(2)): the phase error
+``e = (t_r - T/2) - t_last`` moves the phase by ``2 zeta (dt/tau) e``, spread linearly over the
+``m`` new samples, and the period by ``T (dt/tau^2) e``. ``tau`` starts at 0.25 s and grows with
+the time since lock (``tau = elapsed/4``) up to ``stamp_time_constant_s`` (gear shifting, as in
+NTP), so the effective rate is learnt within seconds and then adapts slowly; ``dt`` is capped at
+twice the typical read interval so that one late read (a host stall) is not over-weighted. The
+published stamps
+are therefore uniform to a small fraction of ``T``, track the host clock without drift (the
+loop has no steady-state phase error for a constant rate offset) and are forced strictly
+increasing (at least ``T/4`` apart) across overruns, faults and re-initialisations. After an
+overrun or a failed burst the number of lost samples is estimated from the gap
+(``round((t - t_ref)/T) - m``), so the stamps keep the sample grid and show the gap; after a
+re-initialisation (the chip's sample grid restarts at an unknown phase) the phase is re-anchored
+and re-learnt for 3 s with a 4x faster phase gain, while the learnt period is kept.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from allan_ros.lsm9ds1 import registers as R
+from allan_ros.lsm9ds1.bus import Bus
+from allan_ros.samples import ImuSamples
+
+_BYTES_PER_SAMPLE = 12  # gyro XYZ + accel XYZ, int16 little-endian (DS §3.3, Figure 7)
+_PLL_ZETA = 1.0 / math.sqrt(2.0)
+_PLL_TAU_MIN = 0.25  # s
+_MIN_SPACING = 0.25  # minimum stamp spacing, in periods
+_REACQUIRE_S = 3.0  # after a re-init: fast phase loop for this long
+_GEAR = 4.0  # the PLL time constant grows as (time since lock) / _GEAR
+
+
+class LSM9DS1Error(Exception):
+    """Base class of the driver's errors."""
+
+
+class BusError(LSM9DS1Error):
+    """A register transfer failed (after the retries), or the chip's state is inconsistent.
+
+    Attributes
+    ----------
+    address, register : int or None
+        7-bit I2C address and register of the failing transfer.
+    """
+
+    def __init__(self, message: str, *, address: int | None = None,
+                 register: int | None = None) -> None:
+        super().__init__(message)
+        self.address = address
+        self.register = register
+
+
+class DeviceNotFoundError(LSM9DS1Error):
+    """No LSM9DS1 die answered at ``address`` with the expected WHO_AM_I value.
+
+    Attributes
+    ----------
+    address : int
+        7-bit I2C address probed.
+    value : int or None
+        The WHO_AM_I value read (None if the read itself failed).
+    expected : int
+        The expected identity (0x68 accel/gyro, 0x3D magnetometer; DS §7.11, §8.4).
+    die : str
+        ``'accelerometer/gyroscope'`` or ``'magnetometer'``.
+    """
+
+    def __init__(self, die: str, address: int, value: int | None, expected: int,
+                 detail: str = "") -> None:
+        self.die = die
+        self.address = address
+        self.value = value
+        self.expected = expected
+        if value is None:
+            msg = (f"no LSM9DS1 {die} answered at I2C address 0x{address:02X} (reading WHO_AM_I "
+                   f"0x{R.WHO_AM_I:02X} failed: {detail}); check the wiring, the bus number and "
+                   f"the address pin (SDO_A/G: 0x6A/0x6B, SDO_M: 0x1C/0x1E)")
+        else:
+            msg = (f"no LSM9DS1 {die} at I2C address 0x{address:02X}: WHO_AM_I (register "
+                   f"0x{R.WHO_AM_I:02X}) read 0x{value:02X}, expected 0x{expected:02X}")
+        super().__init__(msg)
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """Configuration of the LSM9DS1 (validated on construction; ``ValueError`` if invalid).
+
+    Parameters
+    ----------
+    odr_hz : float
+        Accel+gyro output data rate [Hz]: 14.9, 59.5, 119, 238, 476 or 952 (DS Table 46).
+    gyro_range_dps : int
+        Gyro full scale: 245, 500 or 2000 dps (DS Table 3, Table 45).
+    accel_range_g : int
+        Accel full scale: 2, 4, 8 or 16 g (DS Table 3, Table 67).
+    mag_enabled : bool
+        Configure and read the magnetometer die.
+    mag_odr_hz : float
+        Magnetometer ODR [Hz]: 0.625 ... 80 (DS Table 111).
+    mag_range_gauss : int
+        Magnetometer full scale: 4, 8, 12 or 16 gauss (DS Table 114).
+    mag_performance : str
+        ``'low_power'``, ``'medium'``, ``'high'`` or ``'ultra_high'`` (OM/OMZ, DS Tables
+        110/120).
+    ag_address, mag_address : int
+        7-bit I2C addresses (0x6A/0x6B, 0x1C/0x1E; DS Tables 19/20).
+    bandwidth : int
+        Gyro BW_G code 0..3 (CTRL_REG1_G bits 1-0); selects the LPF2 cutoff of DS Table 47
+        (only in the output path with ``gyro_lpf2``).
+    gyro_lpf2 : bool
+        Route the gyro output through LPF2 (CTRL_REG2_G OUT_SEL = 10, DS Figure 28).
+    accel_bandwidth_hz : int or None
+        Accel anti-aliasing bandwidth 408, 211, 105 or 50 Hz (BW_SCAL_ODR = 1), or None for the
+        ODR-dependent default (DS Table 67).
+    frame_id : str
+        Frame id of the published :class:`~allan_ros.samples.ImuSamples`.
+    burst_samples : int
+        FIFO samples per burst transfer (12 bytes each), 1..32. Bursts above 2 samples
+        (24 bytes) need an adapter with plain I2C (``i2c_rdwr``) support.
+    retries : int
+        Attempts per (idempotent) register transfer, >= 1.
+    stuck_samples : int
+        Identical consecutive raw samples that flag a stuck output (0 disables the check).
+    reinit_on_stuck : bool
+        Re-initialise the chip when a stuck output is detected.
+    stall_timeout_s : float
+        No new sample for this long (and at least 20 periods) triggers a re-initialisation.
+    stamp_time_constant_s : float
+        Final time constant of the stamp PLL [s] (see the module docstring).
+    reset_wait_s : float
+        Wait after the soft reset [s] (10 ms as in the Adafruit/Arduino drivers; the datasheet
+        gives no boot time).
+    """
+
+    odr_hz: float = 119.0
+    gyro_range_dps: int = 245
+    accel_range_g: int = 2
+    mag_enabled: bool = True
+    mag_odr_hz: float = 20.0
+    mag_range_gauss: int = 4
+    mag_performance: str = "ultra_high"
+    ag_address: int = R.AG_ADDRESS_SA0_HIGH
+    mag_address: int = R.M_ADDRESS_SA1_HIGH
+    bandwidth: int = 0
+    gyro_lpf2: bool = False
+    accel_bandwidth_hz: int | None = None
+    frame_id: str = "imu_link"
+    burst_samples: int = 32
+    retries: int = 3
+    stuck_samples: int = 200
+    reinit_on_stuck: bool = True
+    stall_timeout_s: float = 0.5
+    stamp_time_constant_s: float = 30.0
+    reset_wait_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "odr_hz", R.match_rate(self.odr_hz, R.GYRO_ODR_CODES,
+                                                        "odr_hz"))
+        object.__setattr__(self, "mag_odr_hz", R.match_rate(self.mag_odr_hz, R.MAG_ODR_CODES,
+                                                            "mag_odr_hz"))
+        checks: list[tuple[str, object, Any]] = [
+            ("gyro_range_dps", self.gyro_range_dps, R.GYRO_FS_CODES),
+            ("accel_range_g", self.accel_range_g, R.ACCEL_FS_CODES),
+            ("mag_range_gauss", self.mag_range_gauss, R.MAG_FS_CODES),
+            ("mag_performance", self.mag_performance, R.MAG_PERFORMANCE_CODES),
+            ("ag_address", self.ag_address, R.AG_ADDRESSES),
+            ("mag_address", self.mag_address, R.M_ADDRESSES),
+            ("bandwidth", self.bandwidth, (0, 1, 2, 3)),
+        ]
+        if self.accel_bandwidth_hz is not None:
+            checks.append(("accel_bandwidth_hz", self.accel_bandwidth_hz, R.ACCEL_BW_CODES))
+        for name, value, allowed in checks:
+            if isinstance(value, bool) or value not in allowed:  # type: ignore[operator]
+                shown = sorted(allowed) if not isinstance(allowed, dict) else list(allowed)
+                vals = ", ".join(f"0x{v:02X}" if "address" in name else str(v) for v in shown)
+                raise ValueError(f"{name} must be one of {vals}; got {value!r}")
+        if not (1 <= int(self.burst_samples) <= R.FIFO_DEPTH):
+            raise ValueError(f"burst_samples must be in 1..32, got {self.burst_samples!r}")
+        if int(self.retries) < 1:
+            raise ValueError(f"retries must be >= 1, got {self.retries!r}")
+        if int(self.stuck_samples) < 0 or int(self.stuck_samples) == 1:
+            raise ValueError(f"stuck_samples must be 0 (off) or >= 2, got {self.stuck_samples!r}")
+        for name in ("stall_timeout_s", "stamp_time_constant_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0 seconds, got {v!r}")
+        if not (math.isfinite(self.reset_wait_s) and self.reset_wait_s >= 0):
+            raise ValueError(f"reset_wait_s must be >= 0 seconds, got {self.reset_wait_s!r}")
+
+    # -- derived values
+    @property
+    def gyro_scale(self) -> float:
+        """Gyro scale [(rad/s)/LSB] (DS Table 3)."""
+        return R.gyro_scale_rad_s(self.gyro_range_dps)
+
+    @property
+    def accel_scale(self) -> float:
+        """Accel scale [(m/s^2)/LSB] (DS Table 3, mg times standard gravity)."""
+        return R.accel_scale_m_s2(self.accel_range_g)
+
+    @property
+    def mag_scale(self) -> float:
+        """Magnetometer scale [tesla/LSB] (DS Table 3)."""
+        return R.mag_scale_tesla(self.mag_range_gauss)
+
+    def register_values(self) -> dict[str, int]:
+        """The configuration register bytes :meth:`LSM9DS1Driver.initialize` writes."""
+        odr_code = R.GYRO_ODR_CODES[self.odr_hz]
+        xl = (odr_code << 5) | (R.ACCEL_FS_CODES[self.accel_range_g] << 3)
+        if self.accel_bandwidth_hz is not None:
+            xl |= R.CTRL_REG6_XL_BW_SCAL_ODR | R.ACCEL_BW_CODES[self.accel_bandwidth_hz]
+        om = R.MAG_PERFORMANCE_CODES[self.mag_performance]
+        return {
+            "CTRL_REG8": R.CTRL_REG8_BDU | R.CTRL_REG8_IF_ADD_INC,
+            "CTRL_REG4": R.CTRL_REG4_XYZ_G,
+            "CTRL_REG5_XL": R.CTRL_REG5_XL_XYZ,
+            "CTRL_REG2_G": R.OUT_SEL_LPF2 if self.gyro_lpf2 else R.OUT_SEL_LPF1,
+            "CTRL_REG3_G": 0x00,
+            "CTRL_REG6_XL": xl,
+            "CTRL_REG7_XL": 0x00,
+            "CTRL_REG1_G": (odr_code << 5) | (R.GYRO_FS_CODES[self.gyro_range_dps] << 3)
+            | self.bandwidth,
+            "CTRL_REG9": R.CTRL_REG9_FIFO_EN,
+            "FIFO_CTRL": R.FMODE_CONTINUOUS << 5,
+            "CTRL_REG1_M": R.CTRL_REG1_M_TEMP_COMP | (om << 5)
+            | (R.MAG_ODR_CODES[self.mag_odr_hz] << 2),
+            "CTRL_REG2_M": R.MAG_FS_CODES[self.mag_range_gauss] << 5,
+            "CTRL_REG4_M": om << 2,
+            "CTRL_REG5_M": R.CTRL_REG5_M_BDU,
+            "CTRL_REG3_M": R.MD_CONTINUOUS,
+        }
+
+    def settle_samples(self) -> int:
+        """Samples discarded after (re)initialisation: the turn-on samples of DS Tables 11
+        and 12 and at least the first FIFO sample (DS §3.5)."""
+        gyro = R.GYRO_TURN_ON_SAMPLES[self.odr_hz][1 if self.gyro_lpf2 else 0]
+        if self.accel_bandwidth_hz is None:  # BW_SCAL_ODR = 0 (DS Table 67)
+            bw = {952.0: 408, 476.0: 211, 238.0: 105, 119.0: 50}.get(self.odr_hz, 408)
+        else:
+            bw = self.accel_bandwidth_hz
+        col = {408: 0, 211: 1, 105: 2, 50: 3}[bw]
+        accel = R.ACCEL_TURN_ON_SAMPLES[self.odr_hz][col]
+        return max(1, gyro, accel)
+
+
+@dataclass(frozen=True)
+class DriverCounters:
+    """Cumulative driver counters since construction (a snapshot).
+
+    Attributes
+    ----------
+    reads : int
+        :meth:`LSM9DS1Driver.read` calls that returned a reading.
+    samples : int
+        IMU samples returned.
+    fifo_overruns : int
+        Reads that found FIFO_SRC.OVRN set (samples were overwritten in the chip).
+    samples_lost : int
+        Samples estimated lost (overruns, failed bursts) from the gap in the sample clock.
+    bus_errors : int
+        Failed transfers (``OSError`` or short read), including the ones retried.
+    samples_dropped : int
+        Samples of FIFO bursts that failed or came back short: discarded, never returned.
+    samples_discarded : int
+        Turn-on samples discarded after each (re)initialisation (DS Tables 11/12, §3.5).
+    samples_stuck : int
+        Samples discarded because the output was stuck.
+    stuck_events : int
+        Times a stuck output was detected.
+    stalls : int
+        Times no sample arrived within the stall timeout.
+    reinits : int
+        Re-initialisations after the first successful initialisation.
+    mag_samples : int
+        Magnetometer samples returned.
+    mag_overruns : int
+        Magnetometer samples overwritten before they were read (STATUS_REG_M.ZYXOR).
+    """
+
+    reads: int = 0
+    samples: int = 0
+    fifo_overruns: int = 0
+    samples_lost: int = 0
+    bus_errors: int = 0
+    samples_dropped: int = 0
+    samples_discarded: int = 0
+    samples_stuck: int = 0
+    stuck_events: int = 0
+    stalls: int = 0
+    reinits: int = 0
+    mag_samples: int = 0
+    mag_overruns: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        """The counters as a plain dict (for diagnostics)."""
+        return {f.name: int(getattr(self, f.name)) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class DriverReading:
+    """What one :meth:`LSM9DS1Driver.read` returns.
+
+    Attributes
+    ----------
+    imu : ImuSamples
+        New accel/gyro samples: ``t`` [s, the driver clock], ``gyro`` [rad/s], ``accel``
+        [m/s^2], in the accel/gyro frame of DS Figure 1.
+    mag_t : ndarray, shape (k,)
+        Magnetometer sample times [s] (k is 0 or 1 per read).
+    mag : ndarray, shape (k, 3)
+        Magnetic field [tesla], rotated into the accel/gyro frame (``registers.MAG_TO_AG``).
+    temperature_c : float
+        Die temperature [degC] (``25 + raw/16``, DS Table 5; the offset is uncertain), NaN if
+        it could not be read.
+    read_time : float
+        Driver-clock time of the FIFO_SRC read [s].
+    overrun : bool
+        FIFO_SRC.OVRN was set (samples were lost in the chip).
+    stuck : bool
+        The output is currently flagged stuck (its samples are discarded).
+    reinitialized : bool
+        This call (re)initialised the chip.
+    counters : DriverCounters
+        Snapshot of the counters after this read.
+    """
+
+    imu: ImuSamples
+    mag_t: np.ndarray
+    mag: np.ndarray
+    temperature_c: float
+    read_time: float
+    overrun: bool
+    stuck: bool
+    reinitialized: bool
+    counters: DriverCounters = field(default_factory=DriverCounters)
+
+
+class LSM9DS1Driver:
+    """The LSM9DS1 accel/gyro/magnetometer over a register :class:`~allan_ros.lsm9ds1.bus.Bus`.
+
+    Parameters
+    ----------
+    bus : Bus
+        :class:`~allan_ros.lsm9ds1.bus.SMBus2Bus` or
+        :class:`~allan_ros.lsm9ds1.sim.SimulatedLSM9DS1`.
+    config : DriverConfig or None
+        Chip configuration (defaults: 119 Hz, 245 dps, 2 g, magnetometer at 20 Hz).
+    clock : callable
+        Returns the time [s] used for the stamps (default ``time.time``; a ROS node passes
+        its clock, the simulator its ``time``).
+    sleep : callable
+        ``sleep(seconds)`` used during the reset (default ``time.sleep``; with a clockless
+        simulator pass ``sim.advance``).
+
+    Notes
+    -----
+    :meth:`read` initialises the chip first if needed (first call, or after a fault), so a node
+    may simply call it from a timer. It raises :class:`BusError` when it cannot even read the
+    FIFO state (the next call re-initialises) and :class:`DeviceNotFoundError` /
+    :class:`BusError` when the (re)initialisation fails; both derive from
+    :class:`LSM9DS1Error`. Samples read during a fault are never returned.
+    """
+
+    def __init__(self, bus: Bus, config: DriverConfig | None = None, *,
+                 clock: Callable[[], float] = time.time,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        if not (hasattr(bus, "read") and hasattr(bus, "write")):
+            raise ValueError("bus must provide read(addr, reg, n) and write(addr, reg, data)")
+        self._bus = bus
+        self._cfg = config if config is not None else DriverConfig()
+        self._clock = clock
+        self._sleep = sleep
+        self._c: dict[str, int] = DriverCounters().as_dict()
+        self._initialized_once = False
+        self._needs_init = True
+        # stamp model
+        self._period = 1.0 / self._cfg.odr_hz
+        self._t_ref: float | None = None   # stamp of the last stamped sample
+        self._last_pub = -math.inf          # last stamp handed out (monotonic guard)
+        self._t_prev_read = math.nan
+        self._sync_start = math.nan
+        self._reacquire_until = -math.inf
+        self._dt_typ = math.nan
+        self._hard_resync = True
+        self._gap = False
+        # sample bookkeeping
+        self._discard = 0
+        self._prev_row: np.ndarray | None = None
+        self._run = 0
+        self._stuck = False
+        self._last_sample_time = math.nan
+        self._last_mag_t = -math.inf
+        self._ovrn_open = False
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def config(self) -> DriverConfig:
+        """The configuration."""
+        return self._cfg
+
+    @property
+    def counters(self) -> DriverCounters:
+        """Snapshot of the counters."""
+        return DriverCounters(**self._c)
+
+    @property
+    def initialized(self) -> bool:
+        """True when the chip is configured and no fault asks for a re-initialisation."""
+        return not self._needs_init
+
+    @property
+    def rate_estimate_hz(self) -> float:
+        """The sample rate learnt by the stamp PLL [Hz] (nominal ODR before the first read)."""
+        return 1.0 / self._period
+
+    # ------------------------------------------------------------------ transfers
+    def _read(self, addr: int, reg: int, n: int) -> bytes:
+        last: Exception | None = None
+        for _ in range(self._cfg.retries):
+            try:
+                data = bytes(self._bus.read(addr, reg, n))
+            except OSError as exc:
+                self._c["bus_errors"] += 1
+                last = exc
+                continue
+            if len(data) != n:
+                self._c["bus_errors"] += 1
+                last = OSError(errno.EIO, f"short read: {len(data)} of {n} bytes")
+                continue
+            return data
+        raise BusError(f"I2C read of {n} byte(s) from register 0x{reg & 0x7F:02X} at address "
+                       f"0x{addr:02X} failed after {self._cfg.retries} attempt(s): {last}",
+                       address=addr, register=reg & 0x7F) from last
+
+    def _write(self, addr: int, reg: int, value: int) -> None:
+        last: Exception | None = None
+        for _ in range(self._cfg.retries):
+            try:
+                self._bus.write(addr, reg, bytes([value & 0xFF]))
+                return
+            except OSError as exc:
+                self._c["bus_errors"] += 1
+                last = exc
+        raise BusError(f"I2C write of 0x{value:02X} to register 0x{reg:02X} at address "
+                       f"0x{addr:02X} failed after {self._cfg.retries} attempt(s): {last}",
+                       address=addr, register=reg) from last
+
+    def _who_am_i(self, addr: int, expected: int, die: str) -> None:
+        try:
+            value = self._read(addr, R.WHO_AM_I, 1)[0]
+        except BusError as exc:
+            raise DeviceNotFoundError(die, addr, None, expected, str(exc.__cause__)) from exc
+        if value != expected:
+            raise DeviceNotFoundError(die, addr, value, expected)
+
+    # ------------------------------------------------------------------ initialisation
+    def initialize(self) -> None:
+        """Reset and configure the chip (see :meth:`DriverConfig.register_values`).
+
+        Sequence: WHO_AM_I of both dies (nothing is written to a device that is not an
+        LSM9DS1); soft reset (CTRL_REG8 = 0x05 SW_RESET | IF_ADD_INC, DS §7.26;
+        CTRL_REG2_M = 0x0C REBOOT | SOFT_RST, DS §8.6), wait, WHO_AM_I again; CTRL_REG8 =
+        BDU | IF_ADD_INC; FIFO to Bypass (resets it, DS §3.5.1) and disabled; axes enabled;
+        gyro filter path; CTRL_REG6_XL (accel FS/bandwidth) *before* CTRL_REG1_G (ODR, gyro FS,
+        BW_G), because writing CTRL_REG6_XL alone runs the accelerometer only (DS §3.1);
+        magnetometer ODR/performance/scale/BDU, then continuous mode (DS §8.5-8.9); finally
+        FIFO_EN and Continuous mode (DS §3.5.3), and a read-back check.
+
+        Raises
+        ------
+        DeviceNotFoundError
+            A die does not answer or has the wrong WHO_AM_I.
+        BusError
+            A transfer failed after the retries, or a register did not read back.
+        """
+        cfg = self._cfg
+        ag, m = cfg.ag_address, cfg.mag_address
+        self._needs_init = True
+        self._who_am_i(ag, R.WHO_AM_I_AG_VALUE, "accelerometer/gyroscope")
+        if cfg.mag_enabled:
+            self._who_am_i(m, R.WHO_AM_I_M_VALUE, "magnetometer")
+        self._write(ag, R.CTRL_REG8, R.CTRL_REG8_SW_RESET | R.CTRL_REG8_IF_ADD_INC)
+        if cfg.mag_enabled:
+            self._write(m, R.CTRL_REG2_M, R.CTRL_REG2_M_REBOOT | R.CTRL_REG2_M_SOFT_RST)
+        self._sleep(cfg.reset_wait_s)
+        for _ in range(10):  # SW_RESET clears itself after the boot (DS §7.26)
+            if not self._read(ag, R.CTRL_REG8, 1)[0] & R.CTRL_REG8_SW_RESET:
+                break
+            self._sleep(cfg.reset_wait_s)
+        else:
+            raise BusError(f"LSM9DS1 at 0x{ag:02X} did not finish its soft reset",
+                           address=ag, register=R.CTRL_REG8)
+        self._who_am_i(ag, R.WHO_AM_I_AG_VALUE, "accelerometer/gyroscope")
+        v = cfg.register_values()
+        ag_sequence = [
+            (R.CTRL_REG8, v["CTRL_REG8"]),
+            (R.FIFO_CTRL, R.FMODE_BYPASS << 5),
+            (R.CTRL_REG9, 0x00),
+            (R.CTRL_REG4, v["CTRL_REG4"]),
+            (R.CTRL_REG5_XL, v["CTRL_REG5_XL"]),
+            (R.CTRL_REG2_G, v["CTRL_REG2_G"]),
+            (R.CTRL_REG3_G, v["CTRL_REG3_G"]),
+            (R.CTRL_REG6_XL, v["CTRL_REG6_XL"]),
+            (R.CTRL_REG7_XL, v["CTRL_REG7_XL"]),
+            (R.CTRL_REG1_G, v["CTRL_REG1_G"]),
+        ]
+        for reg, val in ag_sequence:
+            self._write(ag, reg, val)
+        if cfg.mag_enabled:
+            for reg in (R.CTRL_REG1_M, R.CTRL_REG2_M, R.CTRL_REG4_M, R.CTRL_REG5_M,
+                        R.CTRL_REG3_M):
+                name = {R.CTRL_REG1_M: "CTRL_REG1_M", R.CTRL_REG2_M: "CTRL_REG2_M",
+                        R.CTRL_REG4_M: "CTRL_REG4_M", R.CTRL_REG5_M: "CTRL_REG5_M",
+                        R.CTRL_REG3_M: "CTRL_REG3_M"}[reg]
+                self._write(m, reg, v[name])
+        self._write(ag, R.CTRL_REG9, v["CTRL_REG9"])
+        self._write(ag, R.FIFO_CTRL, v["FIFO_CTRL"])
+        # read-back check of the registers that matter most
+        checks = [(ag, R.CTRL_REG1_G, v["CTRL_REG1_G"]), (ag, R.CTRL_REG6_XL, v["CTRL_REG6_XL"]),
+                  (ag, R.CTRL_REG8, v["CTRL_REG8"]), (ag, R.CTRL_REG9, v["CTRL_REG9"]),
+                  (ag, R.FIFO_CTRL, v["FIFO_CTRL"])]
+        if cfg.mag_enabled:
+            checks += [(m, R.CTRL_REG1_M, v["CTRL_REG1_M"]), (m, R.CTRL_REG2_M, v["CTRL_REG2_M"]),
+                       (m, R.CTRL_REG3_M, v["CTRL_REG3_M"])]
+        for addr, reg, want in checks:
+            got = self._read(addr, reg, 1)[0]
+            if got != want:
+                raise BusError(f"register 0x{reg:02X} at address 0x{addr:02X} reads back "
+                               f"0x{got:02X}, wrote 0x{want:02X}", address=addr, register=reg)
+        if self._initialized_once:
+            self._c["reinits"] += 1
+        self._initialized_once = True
+        self._needs_init = False
+        self._discard = cfg.settle_samples()
+        self._hard_resync = True
+        self._gap = False
+        self._last_sample_time = self._clock()
+
+    def reinitialize(self) -> None:
+        """Re-initialise now (after a fault); keeps the counters and the learnt sample rate."""
+        self._needs_init = True
+        self.initialize()
+
+    # ------------------------------------------------------------------ reading
+    def read(self) -> DriverReading:
+        """Drain the FIFO and return the new samples in SI units with smoothed stamps.
+
+        Returns
+        -------
+        DriverReading
+
+        Raises
+        ------
+        BusError
+            FIFO_SRC could not be read (the next call re-initialises), or re-init failed.
+        DeviceNotFoundError
+            Re-initialisation found no LSM9DS1.
+        """
+        cfg = self._cfg
+        reinit = False
+        if self._needs_init:
+            self.initialize()
+            reinit = True
+        t_a = self._clock()
+        try:
+            ctrl, src = self._read(cfg.ag_address, R.FIFO_CTRL, 2)
+        except BusError:
+            self._needs_init = True
+            raise
+        t_read = 0.5 * (t_a + self._clock())
+        if ctrl != cfg.register_values()["FIFO_CTRL"]:
+            # FIFO_CTRL resets to 0 (Bypass): the chip was reset or lost its configuration
+            self.initialize()
+            return self._reading(self._empty(), t_read, math.nan, False, True)
+        count = min(src & R.FIFO_SRC_FSS_MASK, R.FIFO_DEPTH)
+        overrun = bool(src & R.FIFO_SRC_OVRN)
+        if overrun:
+            # one event per overrun: OVRN stays set until a sample is read (DS §3.5.3)
+            if not self._ovrn_open:
+                self._c["fifo_overruns"] += 1
+            self._gap = True
+
+        chunks: list[bytes] = []
+        remaining = count
+        fault = False
+        while remaining > 0:
+            k = min(remaining, cfg.burst_samples)
+            try:
+                data = bytes(self._bus.read(cfg.ag_address, R.OUT_X_L_G, _BYTES_PER_SAMPLE * k))
+            except OSError:
+                data = b""
+            if len(data) != _BYTES_PER_SAMPLE * k:  # failed or partial burst: drop it whole
+                self._c["bus_errors"] += 1
+                self._c["samples_dropped"] += k
+                fault = True
+                break
+            chunks.append(data)
+            remaining -= k
+        raw = np.frombuffer(b"".join(chunks), dtype="<i2").reshape(-1, 6)
+        m = raw.shape[0]
+        self._ovrn_open = overrun and m == 0
+
+        if m:
+            t = self._stamp(m, t_read, behind=remaining, update=not fault)
+            self._last_sample_time = t_read
+        else:
+            t = np.empty(0)
+            self._check_stall(t_read)
+        if fault:
+            self._gap = True
+            self._t_prev_read = t_read
+
+        keep = np.ones(m, dtype=bool)
+        if self._discard and m:
+            n_disc = min(self._discard, m)
+            keep[:n_disc] = False
+            self._discard -= n_disc
+            self._c["samples_discarded"] += n_disc
+        stuck_mask = self._stuck_check(raw)
+        n_stuck = int(np.count_nonzero(stuck_mask & keep))
+        self._c["samples_stuck"] += n_stuck
+        keep &= ~stuck_mask
+
+        gyro = raw[keep, :3].astype(np.float64) * cfg.gyro_scale
+        accel = raw[keep, 3:].astype(np.float64) * cfg.accel_scale
+        imu = ImuSamples(t[keep], gyro, accel, cfg.frame_id)
+        self._c["samples"] += len(imu)
+
+        temp = self._read_temperature()
+        mag_t, mag = self._read_mag(t_read)
+        return self._reading(imu, t_read, temp, overrun, reinit, mag_t, mag)
+
+    # ------------------------------------------------------------------ pieces of read()
+    def _empty(self) -> ImuSamples:
+        return ImuSamples.empty(self._cfg.frame_id)
+
+    def _reading(self, imu: ImuSamples, t_read: float, temp: float, overrun: bool,
+                 reinit: bool, mag_t: np.ndarray | None = None,
+                 mag: np.ndarray | None = None) -> DriverReading:
+        self._c["reads"] += 1
+        return DriverReading(
+            imu=imu,
+            mag_t=np.empty(0) if mag_t is None else mag_t,
+            mag=np.empty((0, 3)) if mag is None else mag,
+            temperature_c=temp, read_time=t_read, overrun=overrun, stuck=self._stuck,
+            reinitialized=reinit, counters=self.counters)
+
+    def _check_stall(self, t_read: float) -> None:
+        idle = t_read - self._last_sample_time
+        if idle > max(self._cfg.stall_timeout_s, 20.0 * self._period):
+            self._c["stalls"] += 1
+            self._needs_init = True
+            self._last_sample_time = t_read
+
+    def _read_temperature(self) -> float:
+        try:
+            lo, hi = self._read(self._cfg.ag_address, R.OUT_TEMP_L, 2)
+        except BusError:
+            self._needs_init = True
+            return math.nan
+        raw = int.from_bytes(bytes([lo, hi]), "little", signed=True)
+        return R.temperature_from_raw(raw)
+
+    def _read_mag(self, t_read: float) -> tuple[np.ndarray, np.ndarray]:
+        cfg = self._cfg
+        if not cfg.mag_enabled:
+            return np.empty(0), np.empty((0, 3))
+        try:  # STATUS_REG_M then OUT_X_L_M..OUT_Z_H_M; MSB of SUB = auto-increment (DS §5.1.1)
+            data = self._read(cfg.mag_address, R.STATUS_REG_M | R.M_AUTO_INCREMENT, 7)
+        except BusError:
+            self._needs_init = True
+            return np.empty(0), np.empty((0, 3))
+        status = data[0]
+        if not status & R.STATUS_M_ZYXDA:
+            return np.empty(0), np.empty((0, 3))
+        if status & R.STATUS_M_ZYXOR:
+            self._c["mag_overruns"] += 1
+        raw = np.frombuffer(data[1:], dtype="<i2").astype(np.float64)
+        b = R.MAG_TO_AG @ (raw * cfg.mag_scale)
+        t = max(t_read - 0.5 / cfg.mag_odr_hz, self._last_mag_t + 1e-6)
+        self._last_mag_t = t
+        self._c["mag_samples"] += 1
+        return np.array([t]), b.reshape(1, 3)
+
+    def _stuck_check(self, raw: np.ndarray) -> np.ndarray:
+        """Flag samples that repeat the previous raw sample ``stuck_samples - 1`` times."""
+        m = raw.shape[0]
+        n_stuck = self._cfg.stuck_samples
+        if m == 0 or n_stuck == 0:
+            return np.zeros(m, dtype=bool)
+        prev = self._prev_row if self._prev_row is not None else raw[0] + 1
+        eq = np.all(raw == np.vstack([prev[None, :], raw[:-1]]), axis=1)
+        idx = np.arange(m)
+        last_reset = np.maximum.accumulate(np.where(~eq, idx, -1))
+        run = np.where(last_reset >= 0, idx - last_reset, self._run + 1 + idx)
+        self._run = int(run[-1])
+        self._prev_row = raw[-1].copy()
+        mask = run >= n_stuck - 1
+        was = self._stuck
+        self._stuck = bool(mask[-1])
+        if mask.any() and not (was and mask[0]):
+            self._c["stuck_events"] += 1
+            if self._cfg.reinit_on_stuck:
+                self._needs_init = True
+        return mask
+
+    def _stamp(self, m: int, t_read: float, *, behind: int, update: bool) -> np.ndarray:
+        """Stamps of ``m`` new samples (PLL-smoothed sample clock; module docstring)."""
+        T = self._period
+        idx = np.arange(m, dtype=np.float64)
+        target_last = t_read - 0.5 * T - behind * T  # expected time of the newest drained one
+        if self._t_ref is None or self._hard_resync:
+            s = target_last - (m - 1 - idx) * T
+            if self._t_ref is None:
+                self._sync_start = t_read
+            else:  # re-initialised: the chip's sample grid restarted at an unknown phase
+                self._reacquire_until = t_read + _REACQUIRE_S
+            self._hard_resync = False
+            self._gap = False
+        else:
+            extra = 0
+            if self._gap:
+                extra = max(0, int(round((target_last - self._t_ref) / T)) - m)
+                self._c["samples_lost"] += extra
+                self._gap = False
+            s = self._t_ref + (extra + 1 + idx) * T
+            dt = t_read - self._t_prev_read
+            if update and math.isfinite(dt) and dt > 0:
+                # one read is one phase measurement: a long pause (host stall) must not give
+                # it more weight than usual, so dt is capped at twice the typical interval
+                if math.isfinite(self._dt_typ):
+                    dt = min(dt, 2.0 * self._dt_typ)
+                    self._dt_typ += 0.05 * (dt - self._dt_typ)
+                else:
+                    self._dt_typ = dt
+                e = target_last - s[-1]
+                tau = min(max((t_read - self._sync_start) / _GEAR, _PLL_TAU_MIN),
+                          self._cfg.stamp_time_constant_s)
+                tau = max(tau, 4.0 * dt)
+                # after a re-init the phase is re-learnt quickly, the period at the slow rate
+                tau_phase = tau
+                if t_read < self._reacquire_until:
+                    tau_phase = min(tau, max(_PLL_TAU_MIN, 0.25 * tau))
+                tau_phase = max(tau_phase, 4.0 * dt)
+                s = s + min(2.0 * _PLL_ZETA * dt / tau_phase, 1.0) * e * (idx + 1) / m
+                period = T * (1.0 + dt * e / tau**2)
+                nominal = 1.0 / self._cfg.odr_hz
+                self._period = min(max(period, 0.9 * nominal), 1.1 * nominal)
+        # strictly increasing, at least _MIN_SPACING periods apart
+        spacing = _MIN_SPACING * T
+        base = s - spacing * idx
+        base[0] = max(base[0], self._last_pub + spacing)
+        s = np.maximum.accumulate(base) + spacing * idx
+        self._t_ref = float(s[-1])
+        self._last_pub = float(s[-1])
+        self._t_prev_read = t_read
+        return s

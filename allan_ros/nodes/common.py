@@ -1,0 +1,164 @@
+"""Shared plumbing of the allan_ros nodes: parameter tables, QoS profiles, diagnostics, main().
+
+Parameters are declared from a table of :class:`Param` rows (name, default, description, range,
+read_only), so that the node, its shipped ``config/<exe>.yaml`` and the README list the same
+names and defaults (``test/test_nodes_config.py`` pins that).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+SENSOR_QOS = qos_profile_sensor_data
+#: Latched results: a Kalman filter started later still receives the last curve/parameters.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter: default (its type is the parameter's type), text, range."""
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+    choices: tuple[str, ...] = ()
+
+
+def declare(node: Node, params: Sequence[Param]) -> dict[str, Any]:
+    """Declare every row of ``params`` with a ParameterDescriptor and return the values."""
+    values = {}
+    for p in params:
+        desc = ParameterDescriptor(description=p.description, read_only=p.read_only)
+        if p.choices:
+            desc.additional_constraints = "one of: " + ", ".join(p.choices)
+        if p.low is not None and p.high is not None:
+            if isinstance(p.default, bool):
+                pass
+            elif isinstance(p.default, int):
+                desc.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high),
+                                                   step=0)]
+            elif isinstance(p.default, float):
+                desc.floating_point_range = [FloatingPointRange(from_value=float(p.low),
+                                                                to_value=float(p.high), step=0.0)]
+        node.declare_parameter(p.name, p.default, desc)
+        value = node.get_parameter(p.name).value
+        if p.choices and value not in p.choices:
+            raise ValueError(f"parameter {p.name}={value!r}: must be one of {list(p.choices)}")
+        values[p.name] = value
+    return values
+
+
+def reject_read_only(params: Sequence[Param]) -> Callable[[list[Any]], SetParametersResult]:
+    """An on-set-parameters callback refusing changes the node cannot apply at run time."""
+    fixed = {p.name for p in params if p.read_only}
+
+    def callback(changes: list[Any]) -> SetParametersResult:
+        for change in changes:
+            if change.name in fixed:
+                return SetParametersResult(successful=False,
+                                           reason=f"{change.name} is read-only; restart the node")
+        return SetParametersResult(successful=True)
+
+    return callback
+
+
+def status(name: str, hardware_id: str, level: bytes | int, message: str,
+           values: Iterable[tuple[str, Any]] = ()) -> DiagnosticStatus:
+    """A DiagnosticStatus with key/values (values rendered with ``repr`` for floats)."""
+    st = DiagnosticStatus()
+    st.level = level if isinstance(level, bytes) else bytes([level])
+    st.name = name
+    st.hardware_id = hardware_id
+    st.message = message
+    st.values = [KeyValue(key=str(k), value=_text(v)) for k, v in values]
+    return st
+
+
+def _text(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def diagnostic_array(node: Node, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
+    """Wrap statuses in a stamped DiagnosticArray."""
+    arr = DiagnosticArray()
+    arr.header.stamp = node.get_clock().now().to_msg()
+    arr.status = list(statuses)
+    return arr
+
+
+def run(node_factory: Callable[[], Node], args: list[str] | None) -> int:
+    """The Jazzy main(): init, build, spin, clean shutdown; non-zero when the node cannot start."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+class StartupError(RuntimeError):
+    """The node cannot start (device not found, bad configuration): exit non-zero, one line."""
+
+
+def strip_help(argv: list[str] | None, prog: str, doc: str, params: Sequence[Param]) -> bool:
+    """Handle ``--help`` before rclpy: print usage, parameters and defaults; True if handled."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = "--ros-args" in argv
+    user = argv[: argv.index("--ros-args")] if ros_args else argv
+    if not ({"-h", "--help"} & set(user)):
+        return False
+    print(f"usage: {prog} [--ros-args -p name:=value ... --params-file FILE]\n")
+    print(doc.strip() + "\n")
+    print("parameters (name, default, description):")
+    for p in params:
+        rng = f" [{p.low}, {p.high}]" if p.low is not None else ""
+        ch = f" one of {list(p.choices)}" if p.choices else ""
+        print(f"  {p.name} = {p.default!r}{rng}{ch}\n      {p.description}")
+    return True

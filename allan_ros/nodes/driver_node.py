@@ -1,0 +1,284 @@
+"""``lsm9ds1_driver``: the ST LSM9DS1 on I2C (or the simulated chip) as REP-145 topics.
+
+Publishes ``imu/data_raw`` (sensor_msgs/Imu, no orientation), ``imu/mag``
+(sensor_msgs/MagneticField, tesla, rotated into the accel/gyro frame), ``imu/temperature``
+(sensor_msgs/Temperature, degC) with the sensor-data QoS, and ``/diagnostics``. All chip logic
+lives in :mod:`allan_ros.lsm9ds1`; this node only turns readings into messages.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, MagneticField, Temperature
+
+from allan_ros.lsm9ds1 import (
+    DeviceNotFoundError,
+    DriverConfig,
+    LSM9DS1Driver,
+    LSM9DS1Error,
+    SimulatedLSM9DS1,
+)
+from allan_ros.nodes.common import (
+    DIAGNOSTICS_QOS,
+    ERROR,
+    OK,
+    SENSOR_QOS,
+    WARN,
+    Param,
+    StartupError,
+    declare,
+    diagnostic_array,
+    reject_read_only,
+    run,
+    status,
+    strip_help,
+)
+from allan_ros.synth import NoiseSpec
+
+PARAMS = [
+    Param("device", "i2c", "'i2c' (a real LSM9DS1 on /dev/i2c-<i2c_bus>) or 'sim' (the "
+          "simulated chip); never falls back from one to the other", read_only=True,
+          choices=("i2c", "sim")),
+    Param("i2c_bus", 1, "I2C adapter number (/dev/i2c-N)", 0, 255, read_only=True),
+    Param("ag_address", 0x6B, "accel/gyro 7-bit address (0x6B SA0 high, 0x6A low)", 0, 127,
+          read_only=True),
+    Param("mag_address", 0x1E, "magnetometer 7-bit address (0x1E SA1 high, 0x1C low)", 0, 127,
+          read_only=True),
+    Param("odr_hz", 119.0, "accel+gyro output data rate [Hz]: 14.9, 59.5, 119, 238, 476 or 952",
+          14.9, 952.0, read_only=True),
+    Param("gyro_range_dps", 245, "gyro full scale [deg/s]: 245, 500 or 2000", 245, 2000,
+          read_only=True),
+    Param("accel_range_g", 2, "accel full scale [g]: 2, 4, 8 or 16", 2, 16, read_only=True),
+    Param("gyro_bandwidth", 0, "gyro BW_G code 0..3 (LPF2 cutoff, datasheet Table 47)", 0, 3,
+          read_only=True),
+    Param("mag_enabled", True, "read and publish the magnetometer", read_only=True),
+    Param("mag_odr_hz", 20.0, "magnetometer rate [Hz]: 0.625 ... 80", 0.625, 80.0,
+          read_only=True),
+    Param("mag_range_gauss", 4, "magnetometer full scale [gauss]: 4, 8, 12 or 16", 4, 16,
+          read_only=True),
+    Param("frame_id", "imu_link", "frame of all published messages (REP-145)", read_only=True),
+    Param("read_period_s", 0.02, "FIFO drain period [s]; keep it below 32/odr_hz", 0.001, 1.0,
+          read_only=True),
+    Param("burst_samples", 32, "FIFO samples per I2C burst (1..32; >2 needs i2c_rdwr)", 1, 32,
+          read_only=True),
+    Param("angular_velocity_stddev", 0.0, "gyro noise per sample [rad/s] for the covariance "
+          "diagonal; 0 leaves the covariance all zeros (unknown)", 0.0, 10.0),
+    Param("linear_acceleration_stddev", 0.0, "accel noise per sample [m/s^2] for the covariance "
+          "diagonal; 0 = unknown", 0.0, 100.0),
+    Param("magnetic_field_stddev", 0.0, "mag noise per sample [T]; 0 = unknown", 0.0, 1.0),
+    Param("diagnostics_period_s", 1.0, "period of /diagnostics [s]", 0.1, 60.0, read_only=True),
+    Param("sim_seed", 0, "simulated chip: random seed", 0, 2**31 - 1, read_only=True),
+    Param("sim_gyro_noise_density", 5.0e-4, "sim: gyro white noise N [rad/s/sqrt(Hz)]",
+          0.0, 1.0, read_only=True),
+    Param("sim_gyro_bias_instability", 5.0e-5, "sim: gyro bias instability B [rad/s]", 0.0, 1.0,
+          read_only=True),
+    Param("sim_gyro_random_walk", 2.0e-6, "sim: gyro rate random walk K [rad/s^2/sqrt(Hz)]",
+          0.0, 1.0, read_only=True),
+    Param("sim_gyro_bias", 0.01, "sim: constant gyro bias [rad/s] (all axes)", -1.0, 1.0,
+          read_only=True),
+    Param("sim_accel_noise_density", 2.0e-3, "sim: accel white noise N [m/s^2/sqrt(Hz)]",
+          0.0, 10.0, read_only=True),
+    Param("sim_accel_bias_instability", 2.0e-4, "sim: accel bias instability B [m/s^2]",
+          0.0, 10.0, read_only=True),
+    Param("sim_accel_random_walk", 2.0e-5, "sim: accel random walk K [m/s^3/sqrt(Hz)]",
+          0.0, 10.0, read_only=True),
+    Param("sim_temperature_c", 30.0, "sim: die temperature [degC]", -40.0, 85.0,
+          read_only=True),
+    Param("sim_nack_probability", 0.0, "sim: probability that an I2C transfer fails", 0.0, 1.0),
+]
+
+
+def sim_noise_specs(values: dict) -> tuple[NoiseSpec, NoiseSpec]:
+    """Gyro and accel :class:`NoiseSpec` of the simulated chip from the node parameters."""
+    gyro = NoiseSpec(white=values["sim_gyro_noise_density"],
+                     bias_instability=values["sim_gyro_bias_instability"],
+                     random_walk=values["sim_gyro_random_walk"], bias=values["sim_gyro_bias"])
+    accel = NoiseSpec(white=values["sim_accel_noise_density"],
+                      bias_instability=values["sim_accel_bias_instability"],
+                      random_walk=values["sim_accel_random_walk"])
+    return gyro, accel
+
+
+def driver_config(values: dict) -> DriverConfig:
+    """The :class:`DriverConfig` the parameters describe (``ValueError`` if invalid)."""
+    return DriverConfig(
+        odr_hz=float(values["odr_hz"]), gyro_range_dps=int(values["gyro_range_dps"]),
+        accel_range_g=int(values["accel_range_g"]), mag_enabled=bool(values["mag_enabled"]),
+        mag_odr_hz=float(values["mag_odr_hz"]), mag_range_gauss=int(values["mag_range_gauss"]),
+        ag_address=int(values["ag_address"]), mag_address=int(values["mag_address"]),
+        bandwidth=int(values["gyro_bandwidth"]), frame_id=str(values["frame_id"]),
+        burst_samples=int(values["burst_samples"]),
+    )
+
+
+def to_time(t: float) -> Time:
+    """Seconds (float) to builtin_interfaces/Time, rounding to the nanosecond."""
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class LSM9DS1DriverNode(Node):
+    """Timer-driven FIFO drain of one LSM9DS1; see the module docstring for the topics."""
+
+    def __init__(self, *, bus: object | None = None, **kwargs: object) -> None:
+        super().__init__("lsm9ds1_driver", **kwargs)
+        self.values = declare(self, PARAMS)
+        self.add_on_set_parameters_callback(reject_read_only(PARAMS))
+        try:
+            cfg = driver_config(self.values)
+        except ValueError as exc:
+            raise StartupError(f"bad parameter: {exc}") from exc
+        self.cfg = cfg
+        self.device = self.values["device"]
+        if bus is not None:
+            self.bus = bus
+        elif self.device == "sim":
+            gyro_spec, accel_spec = sim_noise_specs(self.values)
+            sim = SimulatedLSM9DS1(clock=self._now, ag_address=cfg.ag_address,
+                                   mag_address=cfg.mag_address, gyro_noise=gyro_spec,
+                                   accel_noise=accel_spec, mag_noise=2e-7,
+                                   temperature_c=self.values["sim_temperature_c"],
+                                   seed=int(self.values["sim_seed"]))
+            sim.nack_probability = float(self.values["sim_nack_probability"])
+            self.bus = sim
+        else:
+            from allan_ros.lsm9ds1 import SMBus2Bus
+
+            try:
+                self.bus = SMBus2Bus(int(self.values["i2c_bus"]))
+            except (OSError, ImportError) as exc:
+                raise StartupError(
+                    f"cannot open /dev/i2c-{self.values['i2c_bus']}: {exc} "
+                    "(wrong i2c_bus? run with -p device:=sim for the simulated chip)") from exc
+        self.hardware_id = (
+            f"LSM9DS1 {self.device} AG@0x{cfg.ag_address:02X} M@0x{cfg.mag_address:02X}"
+            + (f" /dev/i2c-{self.values['i2c_bus']}" if self.device == "i2c" else ""))
+        self.driver = LSM9DS1Driver(self.bus, cfg, clock=self._now, sleep=time.sleep)
+        try:
+            self.driver.initialize()
+        except DeviceNotFoundError as exc:
+            raise StartupError(str(exc)) from exc
+        except LSM9DS1Error as exc:
+            raise StartupError(f"LSM9DS1 not reachable at start: {exc}") from exc
+
+        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", SENSOR_QOS)
+        self.pub_mag = self.create_publisher(MagneticField, "imu/mag", SENSOR_QOS)
+        self.pub_temp = self.create_publisher(Temperature, "imu/temperature", SENSOR_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.published = 0
+        self.last_error = ""
+        self._errors_since_diag = 0
+        self._diag_t = self._now()
+        self._diag_samples = 0
+        self._last_temp = math.nan
+        period = float(self.values["read_period_s"])
+        if period >= 32.0 / cfg.odr_hz:
+            self.get_logger().warn(
+                f"read_period_s={period} lets the 32-sample FIFO overflow at {cfg.odr_hz} Hz; "
+                f"use < {32.0 / cfg.odr_hz:.4f} s")
+        self.create_timer(period, self._on_timer)
+        self.create_timer(float(self.values["diagnostics_period_s"]), self._on_diagnostics)
+        self.get_logger().info(f"{self.hardware_id}: {cfg.odr_hz} Hz, +-{cfg.gyro_range_dps} dps,"
+                               f" +-{cfg.accel_range_g} g, frame {cfg.frame_id}")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # ------------------------------------------------------------------ reading
+    def _on_timer(self) -> None:
+        try:
+            reading = self.driver.read()
+        except LSM9DS1Error as exc:  # retried and re-initialised on the next tick
+            self._errors_since_diag += 1
+            self.last_error = str(exc)
+            return
+        self._publish_imu(reading.imu)
+        if len(reading.mag_t):
+            self._publish_mag(reading.mag_t, reading.mag)
+        if math.isfinite(reading.temperature_c):
+            self._last_temp = reading.temperature_c
+            msg = Temperature()
+            msg.header.frame_id = self.cfg.frame_id
+            msg.header.stamp = to_time(reading.read_time)
+            msg.temperature = float(reading.temperature_c)
+            msg.variance = 0.0
+            self.pub_temp.publish(msg)
+
+    def _publish_imu(self, imu: object) -> None:
+        n = len(imu)
+        if n == 0:
+            return
+        v = self.values
+        cov_g = _diag(v["angular_velocity_stddev"])
+        cov_a = _diag(v["linear_acceleration_stddev"])
+        gyro = imu.gyro.tolist()
+        accel = imu.accel.tolist()
+        for i, t in enumerate(imu.t.tolist()):
+            msg = Imu()
+            msg.header.frame_id = self.cfg.frame_id
+            msg.header.stamp = to_time(t)
+            msg.orientation_covariance[0] = -1.0  # REP-145: no orientation estimate
+            g, a = gyro[i], accel[i]
+            msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = g
+            msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = a
+            msg.angular_velocity_covariance = cov_g
+            msg.linear_acceleration_covariance = cov_a
+            self.pub_imu.publish(msg)
+        self.published += n
+        self._diag_samples += n
+
+    def _publish_mag(self, t: np.ndarray, mag: np.ndarray) -> None:
+        cov = _diag(self.values["magnetic_field_stddev"])
+        for ti, b in zip(t.tolist(), mag.tolist()):
+            msg = MagneticField()
+            msg.header.frame_id = self.cfg.frame_id
+            msg.header.stamp = to_time(ti)
+            msg.magnetic_field.x, msg.magnetic_field.y, msg.magnetic_field.z = b
+            msg.magnetic_field_covariance = cov
+            self.pub_mag.publish(msg)
+
+    # ------------------------------------------------------------------ health
+    def _on_diagnostics(self) -> None:
+        now = self._now()
+        dt = max(now - self._diag_t, 1e-9)
+        achieved = self._diag_samples / dt
+        self._diag_t, self._diag_samples = now, 0
+        c = self.driver.counters.as_dict()
+        configured = self.cfg.odr_hz
+        if self._errors_since_diag:
+            level, message = ERROR, f"bus fault: {self.last_error}"
+        elif achieved < 0.9 * configured:
+            level, message = WARN, f"rate {achieved:.1f} Hz below configured {configured} Hz"
+        else:
+            level, message = OK, f"streaming at {achieved:.1f} Hz"
+        self._errors_since_diag = 0
+        values = [("configured_rate_hz", configured), ("achieved_rate_hz", achieved),
+                  ("rate_estimate_hz", self.driver.rate_estimate_hz),
+                  ("published", self.published), ("temperature_c", self._last_temp),
+                  ("device", self.device)] + sorted(c.items())
+        st = status("lsm9ds1_driver: imu", self.hardware_id, level, message, values)
+        self.pub_diag.publish(diagnostic_array(self, [st]))
+
+
+def _diag(stddev: float) -> list[float]:
+    var = float(stddev) ** 2
+    return [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``ros2 run allan_ros lsm9ds1_driver [--ros-args ...]``."""
+    if strip_help(argv, "lsm9ds1_driver", __doc__ or "", PARAMS):
+        return 0
+    args = None if argv is None else ["lsm9ds1_driver", *argv]
+    return run(lambda: LSM9DS1DriverNode(), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""The sample container shared by the readers, the simulator and the analysis."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ImuSamples:
+    """A block of IMU samples in SI units (REP-103).
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Sample times in seconds (``header.stamp`` or log time), float64.
+    gyro : ndarray, shape (n, 3)
+        Angular rate in rad/s.
+    accel : ndarray, shape (n, 3)
+        Specific force in m/s^2 (+g on z when z points up at rest).
+    frame_id : str
+        The sensor frame the samples are expressed in.
+    """
+
+    t: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    frame_id: str = ""
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=np.float64).reshape(-1)
+        gyro = np.asarray(self.gyro, dtype=np.float64).reshape(-1, 3)
+        accel = np.asarray(self.accel, dtype=np.float64).reshape(-1, 3)
+        if not (len(t) == len(gyro) == len(accel)):
+            raise ValueError(
+                f"ImuSamples: t, gyro and accel differ in length ({len(t)}, {len(gyro)}, "
+                f"{len(accel)})"
+            )
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "gyro", gyro)
+        object.__setattr__(self, "accel", accel)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def slice(self, start: int, stop: int) -> ImuSamples:
+        """Samples ``[start, stop)`` as views (no copy)."""
+        return ImuSamples(
+            self.t[start:stop], self.gyro[start:stop], self.accel[start:stop], self.frame_id
+        )
+
+    def select(self, mask: np.ndarray) -> ImuSamples:
+        """Samples where the boolean ``mask`` is true (a copy)."""
+        return ImuSamples(self.t[mask], self.gyro[mask], self.accel[mask], self.frame_id)
+
+    @staticmethod
+    def empty(frame_id: str = "") -> ImuSamples:
+        """A block with no samples."""
+        return ImuSamples(np.empty(0), np.empty((0, 3)), np.empty((0, 3)), frame_id)
+
+    @staticmethod
+    def concatenate(parts: Sequence[ImuSamples]) -> ImuSamples:
+        """Join blocks in order; the frame id of the first block is kept."""
+        if not parts:
+            return ImuSamples.empty()
+        return ImuSamples(
+            np.concatenate([p.t for p in parts]),
+            np.concatenate([p.gyro for p in parts]),
+            np.concatenate([p.accel for p in parts]),
+            parts[0].frame_id,
+        )

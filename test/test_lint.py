@@ -1,0 +1,65 @@
+"""Style and architecture checks run as tests."""
+
+from __future__ import annotations
+
+import ast
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_ruff_clean() -> None:
+    ruff = shutil.which("ruff") or str(Path(sys.executable).parent / "ruff")
+    if not Path(ruff).exists():
+        pytest.skip("ruff is not installed (pip install '.[test]')")
+    dirs = [d for d in ("allan_ros", "test", "bench") if (ROOT / d).is_dir()]
+    out = subprocess.run([ruff, "check", *dirs], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_core_never_imports_rclpy() -> None:
+    """Only allan_ros/nodes may import ROS client libraries or message packages."""
+    ros_modules = {"rclpy", "sensor_msgs", "std_msgs", "geometry_msgs", "diagnostic_msgs",
+                   "std_srvs", "builtin_interfaces"}
+    offenders = []
+    for path in (ROOT / "allan_ros").rglob("*.py"):
+        if "nodes" in path.relative_to(ROOT / "allan_ros").parts:
+            continue
+        tree = ast.parse(path.read_text(), filename=str(path))
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            for name in names:
+                if name.split(".")[0] in ros_modules:
+                    offenders.append(f"{path.relative_to(ROOT)}: {name}")
+    assert not offenders, offenders
+
+
+def test_no_unsafe_deserialisation() -> None:
+    """No pickle, no eval/exec, no yaml.load without SafeLoader in the package."""
+    bad = []
+    for path in (ROOT / "allan_ros").rglob("*.py"):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                mods = [a.name for a in node.names] if isinstance(node, ast.Import) else [
+                    node.module or ""]
+                if any(m.split(".")[0] in {"pickle", "marshal", "shelve"} for m in mods):
+                    bad.append(f"{path.name}: imports {mods}")
+            if isinstance(node, ast.Call):
+                func = node.func
+                if isinstance(func, ast.Name) and func.id in {"eval", "exec"}:
+                    bad.append(f"{path.name}:{node.lineno} {func.id}()")
+                if (isinstance(func, ast.Attribute) and func.attr in {"load", "load_all"}
+                        and isinstance(func.value, ast.Name) and func.value.id == "yaml"):
+                    bad.append(f"{path.name}:{node.lineno} yaml.{func.attr}()")
+    assert not bad, bad

@@ -1,0 +1,124 @@
+"""The package installs both ways: pip console scripts and a colcon ament_python build."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXECUTABLES = ["lsm9ds1_driver", "allan_analyzer", "allan_offline", "allan_demo"]
+
+
+def _entry_points() -> dict[str, str]:
+    text = (ROOT / "setup.py").read_text()
+    found = {}
+    for exe in EXECUTABLES:
+        for line in text.splitlines():
+            if line.strip().startswith(f'"{exe} ='):
+                found[exe] = line.split("=", 1)[1].strip().strip('",')
+    return found
+
+
+def test_every_executable_is_a_console_script() -> None:
+    assert sorted(_entry_points()) == sorted(EXECUTABLES)
+
+
+def test_package_xml_is_format3_ament_python() -> None:
+    root = ET.parse(ROOT / "package.xml").getroot()
+    assert root.get("format") == "3"
+    assert root.findtext("name") == "allan_ros"
+    assert root.find("export/build_type").text == "ament_python"
+    deps = {e.text for e in root.findall("exec_depend")}
+    for dep in ["rclpy", "sensor_msgs", "std_msgs", "diagnostic_msgs", "std_srvs",
+                "python3-numpy", "python3-scipy"]:
+        assert dep in deps, dep
+
+
+def test_setup_cfg_puts_scripts_where_ros2_run_looks() -> None:
+    text = (ROOT / "setup.cfg").read_text()
+    assert "script_dir=$base/lib/allan_ros" in text
+    assert "install_scripts=$base/lib/allan_ros" in text
+    assert (ROOT / "resource" / "allan_ros").exists()
+
+
+@pytest.mark.parametrize("exe", EXECUTABLES)
+def test_installed_console_script_runs_help(exe: str) -> None:
+    """pip puts the console scripts next to the interpreter (venv bin/)."""
+    script = Path(sys.executable).parent / exe
+    if not script.exists():
+        pytest.skip(f"{exe} is not installed next to {sys.executable} (package not pip-installed)")
+    out = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "usage" in out.stdout.lower()
+
+
+def test_colcon_build_serves_ros2_run(tmp_path: Path) -> None:
+    """`colcon build` lays out lib/allan_ros/<exe>, share/ and the ament index marker."""
+    colcon = shutil.which("colcon") or str(Path(sys.executable).parent / "colcon")
+    if not Path(colcon).exists():
+        pytest.skip("colcon is not installed (pip install colcon-common-extensions)")
+    src = tmp_path / "src" / "allan_ros"
+    shutil.copytree(
+        ROOT, src,
+        ignore=shutil.ignore_patterns(".git", ".venv*", "build", "install", "log", "*.egg-info",
+                                      "__pycache__", ".pytest_cache", ".hypothesis", "out*"),
+    )
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    build = subprocess.run(
+        [colcon, "build", "--base-paths", "src"], cwd=tmp_path, env=env,
+        capture_output=True, text=True, timeout=600,
+    )
+    assert build.returncode == 0, build.stdout + build.stderr
+    prefix = tmp_path / "install" / "allan_ros"
+
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
+
+    old = os.environ.get("AMENT_PREFIX_PATH")
+    os.environ["AMENT_PREFIX_PATH"] = str(prefix)
+    try:
+        assert Path(get_package_prefix("allan_ros")) == prefix
+        share = Path(get_package_share_directory("allan_ros"))
+    finally:
+        if old is None:
+            del os.environ["AMENT_PREFIX_PATH"]
+        else:
+            os.environ["AMENT_PREFIX_PATH"] = old
+    assert (share / "package.xml").exists()
+    shipped = sorted(p.name for p in (ROOT / "config").glob("*.yaml"))
+    assert shipped, "no config/*.yaml shipped"
+    for cfg in shipped:
+        assert (share / "config" / cfg).exists(), cfg
+
+    site = next((prefix / "lib").glob("python3*/site-packages"))
+    run_env = dict(env, PYTHONPATH=f"{site}{os.pathsep}{env.get('PYTHONPATH', '')}",
+                   AMENT_PREFIX_PATH=str(prefix))
+    for exe in EXECUTABLES:
+        path = prefix / "lib" / "allan_ros" / exe  # where `ros2 run allan_ros <exe>` looks
+        assert path.exists() and os.access(path, os.X_OK), path
+        # Run under this venv's python: the ROS wheels set their library path from a .pth hook.
+        out = subprocess.run([sys.executable, str(path), "--help"], env=run_env,
+                             capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert out.returncode == 0, f"{exe}: {out.stderr}"
+        assert "usage" in out.stdout.lower()
+
+
+def _readme_commands() -> list[str]:
+    lines = (ROOT / "README.md").read_text().splitlines()
+    return [ln.strip() for ln in lines if ln.strip().startswith(("python3 -m venv", ". .venv"))]
+
+
+def test_ci_runs_the_readme_commands() -> None:
+    """.ci/run installs and tests exactly as the README's two commands say."""
+    readme = _readme_commands()
+    assert len(readme) >= 2, "README must show the install-and-run and the test command"
+    ci = (ROOT / ".ci" / "run").read_text()
+    for cmd in readme[:2]:
+        assert cmd in ci, f"README command not run by .ci/run: {cmd}"
+    assert "pytest" in readme[1]
