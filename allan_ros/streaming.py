@@ -1,0 +1,896 @@
+"""Live Allan analysis: pooled overlapping Allan sums over static windows, in bounded memory.
+
+Pooling rule (offline and live alike)
+-------------------------------------
+The record is cut into static, gap-free windows (:mod:`allan_ros.segments`). Each window of
+``N`` rate samples ``y`` is integrated on its own to ``N + 1`` angle points
+
+    x[0] = 0,   x[k] = tau0 * sum_{i<k} (y[i] - r),   tau0 = 1 / fs,
+
+and contributes, for every averaging factor ``m`` with ``N + 1 - 2m >= 1``, the
+``N + 1 - 2m`` overlapping second differences that fit inside it,
+
+    S(m) += sum_j (x[j+2m] - 2 x[j+m] + x[j])^2,     count(m) += N + 1 - 2m.
+
+Windows are pooled by adding ``S`` and ``count`` (the usual treatment of dead time: no term spans
+a gap or a motion), and the pooled overlapping Allan variance is
+``AVAR(tau) = S / (2 tau^2 count)``, ``tau = m tau0`` (NIST SP 1065 eq. 11, IEEE Std 952-1997
+Annex C), evaluated with :func:`allan_ros.allan.oadev_from_sums` with ``n_samples`` = all
+samples of all windows. The reference rate ``r`` is immaterial in exact arithmetic (a constant
+rate adds a line to ``x``, which a second difference annihilates): the offline path
+(:func:`pooled_oavar`) uses the window's sample mean, exactly like
+:func:`allan_ros.allan.oadev` on one record, and the live path (:class:`AllanAccumulator`) the
+mean of the first batch it is given for the window (it cannot see the window's end); the two
+agree to rounding, ~1e-12 relative.
+
+Numerics over long windows: :class:`AllanAccumulator` integrates in float64 and re-centres its
+angle buffer (subtracts a constant, which the second difference also annihilates) every time it
+compacts it, so ``|x|`` stays of the order of the angle walked over ``2 m_max`` samples, not over
+the whole window (24 h at 952 Hz is 8.2e7 samples); the sums are accumulated with Neumaier
+compensation.
+
+:class:`StreamingAnalyzer` puts it together for a ROS node: stamp checks, static detection,
+windows, two accumulators (gyro, accel), stop events with the mean rate of every stop (a gyro
+bias estimate: "use every stop to zero the drift") and counters.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from allan_ros import allan
+from allan_ros.allan import AllanResult
+from allan_ros.samples import ImuSamples
+from allan_ros.segments import (
+    DetectorConfig,
+    SegmentTracker,
+    StaticDetector,
+    estimate_fs,
+    saturated_mask,
+)
+
+__all__ = [
+    "AllanAccumulator",
+    "AnalyzerStatus",
+    "RateChangeEvent",
+    "StopEvent",
+    "StreamCounters",
+    "StreamingAnalyzer",
+    "StreamingConfig",
+    "accumulator_bytes",
+    "m_grid",
+    "pooled_oavar",
+]
+
+_GATHER_MAX = 256          # chunks up to this many samples: one vectorised gather over all m
+
+
+def _check_fs(fs: float) -> float:
+    fs = float(fs)
+    if not (math.isfinite(fs) and fs > 0):
+        raise ValueError(f"fs must be finite and > 0 Hz, got {fs!r}")
+    return fs
+
+
+def _check_m(m: Any) -> np.ndarray:
+    ma = np.atleast_1d(np.asarray(m))
+    if ma.ndim != 1 or ma.size == 0:
+        raise ValueError("m must be a non-empty 1-D array of averaging factors")
+    if not np.all(np.isfinite(ma)) or not np.all(np.round(ma) == ma) or np.any(ma < 1):
+        raise ValueError("m must contain integer averaging factors >= 1")
+    return np.unique(ma.astype(np.int64))
+
+
+def m_grid(fs: float, tau_max_s: float, points_per_decade: int = 10) -> np.ndarray:
+    """Log-spaced averaging factors ``m = round(10**(i / points_per_decade))``, 1 <= m <=
+    ``m_max = floor(tau_max_s * fs)``, duplicates removed, plus ``m_max`` itself unless the
+    last grid point is within half a grid step of it (int64).
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate [Hz].
+    tau_max_s : float
+        Largest averaging time [s] (at least one sample period).
+    points_per_decade : int
+        Grid density (>= 1).
+    """
+    fs = _check_fs(fs)
+    if not (math.isfinite(tau_max_s) and tau_max_s > 0):
+        raise ValueError(f"tau_max_s must be finite and > 0 s, got {tau_max_s!r}")
+    ppd = int(points_per_decade)
+    if ppd < 1 or ppd != points_per_decade:
+        raise ValueError(f"points_per_decade must be an int >= 1, got {points_per_decade!r}")
+    m_max = max(1, int(math.floor(tau_max_s * fs + 1e-9)))
+    top = int(math.floor(ppd * math.log10(m_max) + 1e-9))
+    m = np.unique(np.round(10.0 ** (np.arange(top + 1) / ppd)).astype(np.int64))
+    m = m[m <= m_max]
+    if m_max > m[-1] * 10.0 ** (0.5 / ppd):      # reach tau_max unless a point is close
+        m = np.append(m, np.int64(m_max))
+    return m
+
+
+def _capacity(m_max: int) -> tuple[int, int]:
+    keep = 2 * int(m_max)
+    return keep, keep + max(keep // 4, 4096)
+
+
+def accumulator_bytes(fs: float, tau_max_s: float, columns: int) -> int:
+    """Upper bound [bytes] of the angle buffer of an :class:`AllanAccumulator` whose largest
+    averaging factor is at most ``m_max = floor(tau_max_s * fs)``:
+    ``8 * columns * (2 m_max + max(m_max // 2, 4096))``.
+
+    For 6 axes (gyro + accel) at 952 Hz and the default ``tau_max_s = 1000`` the bound is
+    8 * 6 * 2 380 000 = 114.2 MB (1.25 x the 2 m_max strictly needed: slack that makes the
+    compaction cost O(1) per sample), reached by the default grid (:func:`m_grid` ends at
+    ``m_max``). The per-tau sums add O(k c) bytes.
+    """
+    m_max = max(1, int(math.floor(_check_fs(fs) * tau_max_s + 1e-9)))
+    return 8 * int(columns) * _capacity(m_max)[1]
+
+
+class AllanAccumulator:
+    """Pooled overlapping Allan sums over windows of rate samples, fed batch by batch.
+
+    Implements the pooling rule of the module docstring for a fixed grid of averaging factors:
+    every second difference ``x[j+2m] - 2x[j+m] + x[j]`` with all three points in the current
+    window is added exactly once, as soon as its last point arrives.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate [Hz].
+    m : array_like of int, shape (k,)
+        Averaging factors (sorted, duplicates removed).
+    columns : int
+        Number of sensor axes (columns of the rate samples).
+
+    Notes
+    -----
+    Memory is bounded by the largest averaging factor, not by the run length: one float64 angle
+    buffer of ``2 m_max + max(m_max // 2, 4096)`` rows x ``columns`` (see
+    :func:`accumulator_bytes`; 57.1 MB for 3 axes, ``m_max = 952 000``, i.e. tau_max = 1000 s at
+    952 Hz), plus O(k c) sums. Work per sample is O(k c): a batch of up to 256 samples is one
+    vectorised gather over all (m, sample) pairs, a longer one a vectorised slice per m.
+    """
+
+    def __init__(self, fs: float, m: Any, columns: int) -> None:
+        self.fs = _check_fs(fs)
+        self.m = _check_m(m)
+        if int(columns) < 1 or int(columns) != columns:
+            raise ValueError(f"columns must be an int >= 1, got {columns!r}")
+        self.columns = int(columns)
+        self._tau0 = 1.0 / self.fs
+        self._keep, self._cap = _capacity(int(self.m[-1]))
+        self._buf = np.empty((self._cap, self.columns))
+        self._two_m = 2 * self.m
+        k = self.m.size
+        self._sum = np.zeros((k, self.columns))
+        self._comp = np.zeros((k, self.columns))
+        self._count = np.zeros(k, dtype=np.int64)
+        self.n_samples = 0
+        self.windows = 0
+        self._pos = 0        # next free row of the buffer
+        self._wlen = 0       # angle points of the current window (0: no window open)
+        self._ref = np.zeros(self.columns)
+
+    # ---------------------------------------------------------------- state
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the accumulator's arrays (constant after construction)."""
+        return int(self._buf.nbytes + self._sum.nbytes + self._comp.nbytes
+                   + self._count.nbytes)
+
+    @property
+    def window_open(self) -> bool:
+        """True while a window is being extended."""
+        return self._wlen > 0
+
+    @property
+    def window_samples(self) -> int:
+        """Rate samples in the current window so far."""
+        return max(self._wlen - 1, 0)
+
+    def sums(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """Copies of the pooled ``(sumsq (k, c), count (k,), n_samples)``."""
+        return self._sum + self._comp, self._count.copy(), self.n_samples
+
+    def reset(self) -> None:
+        """Drop all sums and the open window."""
+        self._sum[:] = 0.0
+        self._comp[:] = 0.0
+        self._count[:] = 0
+        self.n_samples = 0
+        self.windows = 0
+        self._pos = 0
+        self._wlen = 0
+
+    # ---------------------------------------------------------------- feeding
+    def end_window(self) -> None:
+        """Close the current window (gap, motion, bad sample): no term will span this point."""
+        self._wlen = 0
+        self._pos = 0
+
+    def add(self, values: np.ndarray) -> None:
+        """Extend the current window (opening one if needed) with rate samples.
+
+        Parameters
+        ----------
+        values : ndarray, shape (n, columns)
+            Rate samples (rad/s, m/s^2, ...), uniformly spaced at ``1 / fs``, finite.
+        """
+        v = np.asarray(values, dtype=np.float64)
+        if v.ndim == 1 and self.columns == 1:
+            v = v[:, None]
+        if v.ndim != 2 or v.shape[1] != self.columns:
+            raise ValueError(f"values must have shape (n, {self.columns}), got {v.shape}")
+        n = v.shape[0]
+        if n == 0:
+            return
+        if not np.all(np.isfinite(v)):
+            raise ValueError("values must be finite (reject NaN/inf samples before add())")
+        if self._wlen == 0:
+            self._ref = v.mean(axis=0)
+            self._buf[0] = 0.0
+            self._pos = 1
+            self._wlen = 1
+            self.windows += 1
+        inc = (v - self._ref) * self._tau0
+        done = 0
+        while done < n:
+            if self._pos == self._cap:
+                self._compact()
+            b = min(self._cap - self._pos, n - done)
+            self._extend(inc[done:done + b])
+            done += b
+        self.n_samples += n
+
+    def _compact(self) -> None:
+        """Move the last ``2 m_max`` angle points to the front and re-centre them."""
+        keep = self._keep
+        src = self._pos - keep
+        step = src                       # forward copy in non-overlapping blocks
+        for d0 in range(0, keep, step):
+            d1 = min(d0 + step, keep)
+            self._buf[d0:d1] = self._buf[src + d0:src + d1]
+        self._buf[:keep] -= self._buf[keep - 1].copy()
+        self._pos = keep
+
+    def _extend(self, inc: np.ndarray) -> None:
+        b = inc.shape[0]
+        pos = self._pos
+        p0 = self._wlen                  # window index of the first new angle point
+        buf = self._buf
+        new = buf[pos:pos + b]
+        np.cumsum(inc, axis=0, out=new)
+        new += buf[pos - 1]
+        # averaging factors with at least one complete term among the new points
+        kk = int(np.searchsorted(self._two_m, p0 + b - 1, side="right"))
+        if kk:
+            m = self.m[:kk]
+            part = np.empty((kk, self.columns))
+            cnt = np.empty(kk, dtype=np.int64)
+            if b <= _GATHER_MAX:
+                i = np.arange(b)
+                idx = pos + i
+                valid = (p0 + i)[None, :] >= self._two_m[:kk, None]
+                lag1 = idx[None, :] - m[:, None]
+                lag2 = np.maximum(lag1 - m[:, None], 0)
+                d = buf[idx][None, :, :] - 2.0 * buf[np.maximum(lag1, 0)] + buf[lag2]
+                d *= valid[:, :, None]
+                np.einsum("kbc,kbc->kc", d, d, out=part)
+                cnt[:] = valid.sum(axis=1)
+            else:
+                for j, mj in enumerate(m.tolist()):
+                    start = max(0, 2 * mj - p0)
+                    s0 = pos + start
+                    s1 = pos + b
+                    d = buf[s0:s1] - 2.0 * buf[s0 - mj:s1 - mj] + buf[s0 - 2 * mj:s1 - 2 * mj]
+                    part[j] = np.einsum("ij,ij->j", d, d)
+                    cnt[j] = b - start
+            # Neumaier-compensated accumulation of the pooled sums
+            s = self._sum[:kk]
+            t = s + part
+            big = np.abs(s) >= np.abs(part)
+            self._comp[:kk] += np.where(big, (s - t) + part, (part - t) + s)
+            self._sum[:kk] = t
+            self._count[:kk] += cnt
+        self._pos = pos + b
+        self._wlen = p0 + b
+
+    # ---------------------------------------------------------------- result
+    def result(self, confidence: float = 0.683, *, alpha: Any = None) -> AllanResult:
+        """The pooled overlapping Allan deviation for every ``m`` with at least one term.
+
+        Via :func:`allan_ros.allan.oadev_from_sums` (EDF with ``N = n_samples + 1``).
+
+        Raises
+        ------
+        ValueError
+            If no averaging factor has a complete term yet.
+        """
+        keep = self._count > 0
+        if not np.any(keep):
+            raise ValueError("no complete Allan term yet (windows shorter than 2 samples)")
+        sumsq = (self._sum + self._comp)[keep]
+        if self.columns == 1:
+            sumsq = sumsq[:, 0]
+        return allan.oadev_from_sums(self.fs, self.m[keep], sumsq, self._count[keep],
+                                     n_samples=self.n_samples, alpha=alpha,
+                                     confidence=confidence)
+
+
+def _window_phase(y: np.ndarray, fs: float) -> np.ndarray:
+    """Angle points (N + 1, c) of one window, its own mean rate removed (module docstring)."""
+    n, c = y.shape
+    mu = y.mean(axis=0)
+    mu = mu + (y - mu).mean(axis=0)          # second pass: the mean to the last ulp
+    x = np.empty((n + 1, c))
+    x[0] = 0.0
+    np.cumsum((y - mu) * (1.0 / fs), axis=0, out=x[1:])
+    return x
+
+
+SumsFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
+                 segments: Sequence[tuple[int, int]], *,
+                 sums: SumsFn | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Pooled overlapping Allan sums of ``rate`` over windows (the offline half of the rule).
+
+    Parameters
+    ----------
+    rate : ndarray, shape (n,) or (n, c)
+        Rate samples (rad/s, m/s^2, ...) at ``fs``.
+    fs : float
+        Sample rate [Hz].
+    m : array_like of int, shape (k,)
+        Averaging factors (>= 1), in the order wanted for the output.
+    segments : sequence of (int, int)
+        Windows ``[start, stop)`` of sample indices (e.g. from
+        :func:`allan_ros.segments.static_segments`).
+    sums : callable, optional
+        ``sums(x, m) -> (S, count)`` with the contract of :func:`allan_ros.allan.oavar_sums`
+        (default), e.g. ``allan_ros.fast.oavar_sums_fast`` for many ``m``.
+
+    Returns
+    -------
+    sumsq : ndarray, shape (k,) or (k, c)
+        Pooled sums of squared second differences of the angle (module docstring).
+    count : ndarray of int64, shape (k,)
+        Pooled number of terms (0 where no window is longer than ``2m - 1`` samples).
+    n_samples : int
+        Total samples in the windows (the ``n_samples`` of ``oadev_from_sums``).
+    """
+    fs = _check_fs(fs)
+    arr = np.asarray(rate, dtype=np.float64)
+    if arr.ndim not in (1, 2):
+        raise ValueError(f"rate must be 1-D or 2-D, got {arr.ndim} dimensions")
+    one_d = arr.ndim == 1
+    a2 = arr[:, None] if one_d else arr
+    ma = np.atleast_1d(np.asarray(m))
+    if ma.ndim != 1 or ma.size == 0 or not np.all(np.round(ma) == ma) or np.any(ma < 1):
+        raise ValueError("m must be a non-empty 1-D array of integer averaging factors >= 1")
+    mi = ma.astype(np.int64)
+    fn = allan.oavar_sums if sums is None else sums
+    total = np.zeros((mi.size, a2.shape[1]))
+    count = np.zeros(mi.size, dtype=np.int64)
+    n_samples = 0
+    n = a2.shape[0]
+    for start, stop in segments:
+        start, stop = int(start), int(stop)
+        if not (0 <= start <= stop <= n):
+            raise ValueError(f"segment [{start}, {stop}) outside the record of {n} samples")
+        length = stop - start
+        if length == 0:
+            continue
+        y = a2[start:stop]
+        if not np.all(np.isfinite(y)):
+            raise ValueError(f"segment [{start}, {stop}) contains non-finite samples")
+        n_samples += length
+        ok = (length + 1 - 2 * mi) >= 1
+        if not np.any(ok):
+            continue
+        s, c = fn(_window_phase(y, fs), mi[ok])
+        total[ok] += np.asarray(s).reshape(int(ok.sum()), a2.shape[1])
+        count[ok] += np.asarray(c, dtype=np.int64)
+    return (total[:, 0] if one_d else total), count, n_samples
+
+
+# ==============================================================================================
+# the streaming analyzer
+# ==============================================================================================
+@dataclass(frozen=True)
+class StreamingConfig:
+    """Settings of :class:`StreamingAnalyzer`.
+
+    Attributes
+    ----------
+    fs : float or None
+        Nominal sample rate [Hz]; None (default) estimates it (median stamp step) from the first
+        ``fs_estimate_samples`` samples, which are held and then processed.
+    m : sequence of int or None
+        Explicit averaging factors; None (default) uses :func:`m_grid` with
+        ``points_per_decade`` and ``tau_max_s``.
+    points_per_decade : int
+        Density of the default tau grid. Default 10.
+    tau_max_s : float
+        Largest averaging time [s] of the default grid. Default 1000 s: 114 MB of angle buffer
+        for gyro + accel at 952 Hz (:func:`accumulator_bytes`).
+    detector : DetectorConfig
+        Static detector and window rule (min duration, trim).
+    gyro_limit, accel_limit : float or None
+        Saturation limits [rad/s], [m/s^2]: a sample with any ``|component| >= limit`` ends the
+        window and is not used (set just below the full scale). None (default): off.
+    max_gap_factor : float
+        A stamp step larger than ``max_gap_factor / fs`` ends the window. Default 1.5.
+    fs_estimate_samples : int
+        Samples used to estimate ``fs`` (also after a rate change). Default 256.
+    rate_tolerance : float
+        Relative deviation of the median stamp step over the last ``rate_check_samples`` steps
+        from ``1 / fs`` that counts as a sample-rate change. Default 0.1.
+    rate_check_samples : int
+        Length of that median. Default 512.
+    """
+
+    fs: float | None = None
+    m: tuple[int, ...] | None = None
+    points_per_decade: int = 10
+    tau_max_s: float = 1000.0
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    gyro_limit: float | None = None
+    accel_limit: float | None = None
+    max_gap_factor: float = 1.5
+    fs_estimate_samples: int = 256
+    rate_tolerance: float = 0.1
+    rate_check_samples: int = 512
+
+    def __post_init__(self) -> None:
+        if self.fs is not None:
+            _check_fs(self.fs)
+        if self.m is not None:
+            object.__setattr__(self, "m", tuple(int(v) for v in _check_m(self.m)))
+        if not (math.isfinite(self.tau_max_s) and self.tau_max_s > 0):
+            raise ValueError(f"tau_max_s must be finite and > 0 s, got {self.tau_max_s!r}")
+        if int(self.points_per_decade) < 1:
+            raise ValueError(f"points_per_decade must be >= 1, got {self.points_per_decade!r}")
+        for name in ("gyro_limit", "accel_limit"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be None or > 0, got {v!r}")
+        if not (math.isfinite(self.max_gap_factor) and self.max_gap_factor > 1.0):
+            raise ValueError(f"max_gap_factor must be > 1, got {self.max_gap_factor!r}")
+        if int(self.fs_estimate_samples) < 2:
+            raise ValueError("fs_estimate_samples must be >= 2")
+        if not (math.isfinite(self.rate_tolerance) and 0 < self.rate_tolerance < 1):
+            raise ValueError(f"rate_tolerance must be in (0, 1), got {self.rate_tolerance!r}")
+        if int(self.rate_check_samples) < 8:
+            raise ValueError("rate_check_samples must be >= 8")
+
+
+@dataclass(frozen=True)
+class StopEvent:
+    """A completed static window ("stop"): its mean rates are a bias estimate.
+
+    Attributes
+    ----------
+    t_start, t_end : float
+        Stamps [s] of the first and last sample used.
+    gyro_mean : ndarray, shape (3,)
+        Mean angular rate over the stop [rad/s] (the gyro bias if the rig is still).
+    accel_mean : ndarray, shape (3,)
+        Mean specific force over the stop [m/s^2].
+    n : int
+        Samples in the stop.
+    """
+
+    t_start: float
+    t_end: float
+    gyro_mean: np.ndarray
+    accel_mean: np.ndarray
+    n: int
+
+
+@dataclass(frozen=True)
+class RateChangeEvent:
+    """The sample rate changed: the analysis was reset and ``fs`` is being re-estimated.
+
+    Attributes
+    ----------
+    t : float
+        Stamp [s] of the last sample of the batch in which the change was seen.
+    old_fs : float
+        The nominal rate before [Hz].
+    measured_fs : float
+        1 / median stamp step over the last ``rate_check_samples`` steps [Hz].
+    """
+
+    t: float
+    old_fs: float
+    measured_fs: float
+
+
+Event = StopEvent | RateChangeEvent
+
+
+@dataclass(frozen=True)
+class StreamCounters:
+    """Counters of a :class:`StreamingAnalyzer` since construction or :meth:`reset`.
+
+    ``accepted``: samples that passed every check (stamp order, finite, not saturated).
+    ``rejected_nan``: NaN/inf stamp or value. ``rejected_out_of_order`` / ``rejected_duplicate``:
+    stamp below / equal to the latest one (dropped). ``saturated``: at a saturation limit.
+    ``gaps``: stamp steps above ``max_gap_factor / fs``. ``windows``: static windows opened
+    (committed). ``static_time_s``: committed samples / fs [s]. ``rate_changes``: resets on a
+    sample-rate change.
+    """
+
+    accepted: int = 0
+    rejected_nan: int = 0
+    rejected_out_of_order: int = 0
+    rejected_duplicate: int = 0
+    saturated: int = 0
+    gaps: int = 0
+    windows: int = 0
+    static_time_s: float = 0.0
+    rate_changes: int = 0
+
+
+@dataclass(frozen=True)
+class AnalyzerStatus:
+    """Snapshot for diagnostics.
+
+    ``state``: ``'estimating_fs'``, ``'moving'``, ``'settling'`` (static, not yet long enough)
+    or ``'static'`` (a window is being committed). ``warnings``: the last (at most 16) warning
+    messages. ``held_samples``: samples held until the window rule commits or drops them.
+    ``memory_bytes``: bytes of the accumulators' arrays.
+    """
+
+    fs: float | None
+    state: str
+    counters: StreamCounters
+    warnings: tuple[str, ...]
+    held_samples: int
+    memory_bytes: int
+
+
+class StreamingAnalyzer:
+    """Live IMU noise analysis: feed batches of samples, read pooled Allan curves.
+
+    Pipeline per batch: drop duplicated / out-of-order stamps; flag NaN/inf and saturated samples
+    (they end the window); count gaps; watch the sample rate; run :class:`StaticDetector` and
+    :class:`SegmentTracker` (same windows as :func:`allan_ros.segments.static_segments` on the
+    whole record); commit the samples the window rule guarantees to two
+    :class:`AllanAccumulator` (gyro, accel: 3 columns each). Nothing raises on bad samples.
+
+    Parameters
+    ----------
+    config : StreamingConfig, optional
+        Settings (defaults: see :class:`StreamingConfig`).
+
+    Notes
+    -----
+    Memory is bounded: the accumulators (:func:`accumulator_bytes`), the detector's O(window)
+    state and at most ``min_static + trim`` held samples plus one batch. Counters are kept across
+    a rate-change reset; the curves restart.
+    """
+
+    def __init__(self, config: StreamingConfig | None = None) -> None:
+        self.config = config or StreamingConfig()
+        self.reset()
+
+    # ---------------------------------------------------------------- lifecycle
+    def reset(self) -> None:
+        """Back to the initial state: no curves, zero counters, ``fs`` as configured."""
+        self._counts: dict[str, Any] = {f: 0 for f in StreamCounters.__dataclass_fields__}
+        self._counts["static_time_s"] = 0.0
+        self._warnings: list[str] = []
+        self._last_t = -math.inf
+        self.fs: float | None = None
+        self.m: np.ndarray | None = None
+        self._gyro_acc: AllanAccumulator | None = None
+        self._accel_acc: AllanAccumulator | None = None
+        self._restart(self.config.fs)
+
+    def _restart(self, fs: float | None) -> None:
+        """Drop curves and pipeline state (not counters); start at ``fs`` or estimate it."""
+        cfg = self.config
+        self._est: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._est_n = 0
+        self._prev_t = math.nan
+        self._dts = np.empty(int(cfg.rate_check_samples))
+        self._dts_n = 0
+        self._dts_new = 0
+        self._hold = (np.empty(0), np.empty((0, 3)), np.empty((0, 3)))
+        self._hold_start = 0
+        self._win: dict[str, Any] | None = None
+        self.fs = None
+        self._det: StaticDetector | None = None
+        self._tracker: SegmentTracker | None = None
+        if fs is not None:
+            self._start(float(fs))
+
+    def _start(self, fs: float) -> None:
+        cfg = self.config
+        self.fs = fs
+        m = np.asarray(cfg.m, dtype=np.int64) if cfg.m is not None else m_grid(
+            fs, cfg.tau_max_s, int(cfg.points_per_decade))
+        same = (self._gyro_acc is not None and self.m is not None
+                and np.array_equal(m, self.m) and self._gyro_acc.fs == fs)
+        self.m = m
+        if same:
+            assert self._gyro_acc is not None and self._accel_acc is not None
+            self._gyro_acc.reset()
+            self._accel_acc.reset()
+        else:
+            self._gyro_acc = None
+            self._accel_acc = None   # free the old buffers before allocating new ones
+            self._gyro_acc = AllanAccumulator(fs, m, 3)
+            self._accel_acc = AllanAccumulator(fs, m, 3)
+        self._det = StaticDetector(cfg.detector, fs, max_gap_factor=cfg.max_gap_factor)
+        self._tracker = SegmentTracker(cfg.detector.min_samples(fs),
+                                       cfg.detector.trim_samples(fs))
+        self._hold_start = 0
+
+    def _warn(self, msg: str) -> None:
+        self._warnings.append(msg)
+        del self._warnings[:-16]
+
+    # ---------------------------------------------------------------- feeding
+    def add_samples(self, samples: ImuSamples) -> list[Event]:
+        """:meth:`add` for an :class:`~allan_ros.samples.ImuSamples` block."""
+        return self.add(samples.t, samples.gyro, samples.accel)
+
+    def add(self, t: Any, gyro: Any, accel: Any) -> list[Event]:
+        """Feed the next samples of the stream.
+
+        Parameters
+        ----------
+        t : array_like, shape (n,)
+            Stamps [s].
+        gyro : array_like, shape (n, 3)
+            Angular rate [rad/s].
+        accel : array_like, shape (n, 3)
+            Specific force [m/s^2].
+
+        Returns
+        -------
+        list of StopEvent or RateChangeEvent
+            Windows completed (and rate changes seen) in this batch, in order.
+
+        Raises
+        ------
+        ValueError
+            Only if the arrays have inconsistent shapes (bad samples never raise).
+        """
+        tt = np.asarray(t, dtype=np.float64).reshape(-1)
+        n = tt.shape[0]
+        g = np.asarray(gyro, dtype=np.float64)
+        a = np.asarray(accel, dtype=np.float64)
+        if n == 1:
+            g = g.reshape(1, -1) if g.ndim == 1 else g
+            a = a.reshape(1, -1) if a.ndim == 1 else a
+        if g.shape != (n, 3) or a.shape != (n, 3):
+            raise ValueError(f"expected t (n,), gyro (n, 3), accel (n, 3) with n = {n}, got "
+                             f"gyro {g.shape}, accel {a.shape}")
+        events: list[Event] = []
+        if n == 0:
+            return events
+        # stamp order: drop duplicates and out-of-order samples
+        fin_t = np.isfinite(tt)
+        key = np.where(fin_t, tt, -math.inf)
+        run = np.empty(n)
+        run[0] = self._last_t
+        np.maximum.accumulate(key[:-1], out=run[1:])
+        np.maximum(run[1:], self._last_t, out=run[1:])
+        dup = fin_t & (tt == run)
+        ooo = fin_t & (tt < run)
+        self._last_t = max(self._last_t, float(key.max()))
+        keep = ~(dup | ooo)
+        c = self._counts
+        c["rejected_duplicate"] += int(dup.sum())
+        c["rejected_out_of_order"] += int(ooo.sum())
+        if not keep.all():
+            tt, g, a = tt[keep], g[keep], a[keep]
+            fin_t = fin_t[keep]
+        if tt.shape[0] == 0:
+            return events
+        finite = fin_t & np.isfinite(g).all(axis=1) & np.isfinite(a).all(axis=1)
+        sat = finite & saturated_mask(g, a, self.config.gyro_limit, self.config.accel_limit)
+        bad = ~finite | sat
+        c["rejected_nan"] += int((~finite).sum())
+        c["saturated"] += int(sat.sum())
+        c["accepted"] += int((~bad).sum())
+        self._feed(tt, g, a, bad, events)
+        return events
+
+    def _feed(self, t: np.ndarray, g: np.ndarray, a: np.ndarray, bad: np.ndarray,
+              events: list[Event]) -> None:
+        if self.fs is None:
+            self._est.append((t, g, a, bad))
+            self._est_n += int(np.isfinite(t).sum())
+            if self._est_n < int(self.config.fs_estimate_samples):
+                return
+            parts = self._est
+            self._est = []
+            self._est_n = 0
+            t = np.concatenate([p[0] for p in parts])
+            g = np.concatenate([p[1] for p in parts])
+            a = np.concatenate([p[2] for p in parts])
+            bad = np.concatenate([p[3] for p in parts])
+            try:
+                fs = estimate_fs(t)
+            except ValueError:
+                self._warn("could not estimate the sample rate: no increasing stamps")
+                return
+            self._start(fs)
+        self._process(t, g, a, bad, events)
+
+    def _process(self, t: np.ndarray, g: np.ndarray, a: np.ndarray, bad: np.ndarray,
+                 events: list[Event]) -> None:
+        cfg = self.config
+        fs = self.fs
+        assert fs is not None and self._det is not None and self._tracker is not None
+        n = t.shape[0]
+        tprev = np.empty(n)
+        tprev[0] = self._prev_t
+        tprev[1:] = t[:-1]
+        dt = t - tprev
+        self._prev_t = float(t[-1])
+        with np.errstate(invalid="ignore"):
+            fine = np.isfinite(dt) & (dt > 0)
+            self._counts["gaps"] += int((fine & (dt > cfg.max_gap_factor / fs)).sum())
+        # sample-rate watch: median of the last rate_check_samples stamp steps
+        steps = dt[fine]
+        size = self._dts.shape[0]
+        if steps.size:
+            if steps.size >= size:
+                self._dts[:] = steps[-size:]
+            else:              # ring buffer (order is irrelevant for the median)
+                idx = (self._dts_n + np.arange(steps.size)) % size
+                self._dts[idx] = steps
+            self._dts_n += steps.size
+            self._dts_new += steps.size
+        if self._dts_n >= size and self._dts_new >= size // 4:
+            self._dts_new = 0
+            med = float(np.median(self._dts))
+            if abs(med * fs - 1.0) > cfg.rate_tolerance:
+                self._rate_change(float(t[-1]), fs, 1.0 / med, events)
+                self._feed(t, g, a, bad, events)
+                return
+        flags = self._det.update_arrays(t, g, a, invalid=bad)
+        actions = self._tracker.update(flags)
+        self._apply(actions, t, g, a, events)
+
+    def _apply(self, actions: list[Any], t: np.ndarray, g: np.ndarray, a: np.ndarray,
+               events: list[Event]) -> None:
+        assert self._tracker is not None and self.fs is not None
+        ht, hg, ha = self._hold
+        if ht.shape[0]:
+            t = np.concatenate((ht, t))
+            g = np.concatenate((hg, g))
+            a = np.concatenate((ha, a))
+        base = self._hold_start
+        for act in actions:
+            if act.kind == "extend":
+                i0, i1 = act.start - base, act.stop - base
+                self._commit(t[i0:i1], g[i0:i1], a[i0:i1])
+            else:
+                events.append(self._close())
+        start = self._tracker.hold_from
+        end = self._tracker.position
+        if start is None or start >= end:
+            self._hold = (np.empty(0), np.empty((0, 3)), np.empty((0, 3)))
+            self._hold_start = end
+        else:
+            i0 = start - base
+            self._hold = (t[i0:].copy(), g[i0:].copy(), a[i0:].copy())
+            self._hold_start = start
+
+    def _commit(self, t: np.ndarray, g: np.ndarray, a: np.ndarray) -> None:
+        assert self._gyro_acc is not None and self._accel_acc is not None
+        assert self.fs is not None
+        if self._win is None:
+            self._win = {"t0": float(t[0]), "sg": np.zeros(3), "sa": np.zeros(3), "n": 0}
+            self._counts["windows"] += 1
+        self._gyro_acc.add(g)
+        self._accel_acc.add(a)
+        w = self._win
+        w["t1"] = float(t[-1])
+        w["sg"] = w["sg"] + g.sum(axis=0)
+        w["sa"] = w["sa"] + a.sum(axis=0)
+        w["n"] += t.shape[0]
+        self._counts["static_time_s"] += t.shape[0] / self.fs
+
+    def _close(self) -> StopEvent:
+        assert self._gyro_acc is not None and self._accel_acc is not None
+        assert self._win is not None
+        self._gyro_acc.end_window()
+        self._accel_acc.end_window()
+        w = self._win
+        self._win = None
+        return StopEvent(t_start=w["t0"], t_end=w["t1"], gyro_mean=w["sg"] / w["n"],
+                         accel_mean=w["sa"] / w["n"], n=int(w["n"]))
+
+    def _rate_change(self, t: float, old_fs: float, measured: float,
+                     events: list[Event]) -> None:
+        self._counts["rate_changes"] += 1
+        self._warn(f"sample rate changed from {old_fs:.6g} Hz to about {measured:.6g} Hz at "
+                   f"t = {t:.6f} s: curves reset, re-estimating the rate")
+        if self._win is not None:
+            events.append(self._close())
+        events.append(RateChangeEvent(t=t, old_fs=old_fs, measured_fs=measured))
+        self._restart(None)
+
+    def flush(self) -> list[StopEvent]:
+        """End of stream (or a pause): close the open window under the window rule.
+
+        The detector restarts, as after a gap. Returns the completed stop, if any.
+        """
+        out: list[StopEvent] = []
+        if self._tracker is None or self._det is None:
+            return out
+        actions = self._tracker.finish()
+        evs: list[Event] = []
+        self._apply(actions, np.empty(0), np.empty((0, 3)), np.empty((0, 3)), evs)
+        out = [e for e in evs if isinstance(e, StopEvent)]
+        self._det.reset()
+        self._tracker.reset(self._tracker.position)
+        self._hold = (np.empty(0), np.empty((0, 3)), np.empty((0, 3)))
+        self._hold_start = self._tracker.position
+        self._prev_t = math.nan
+        return out
+
+    # ---------------------------------------------------------------- results
+    @property
+    def counters(self) -> StreamCounters:
+        """Snapshot of the counters."""
+        return StreamCounters(**self._counts)
+
+    @property
+    def gyro_accumulator(self) -> AllanAccumulator | None:
+        """The gyro accumulator (None until ``fs`` is known)."""
+        return self._gyro_acc if self.fs is not None else None
+
+    @property
+    def accel_accumulator(self) -> AllanAccumulator | None:
+        """The accel accumulator (None until ``fs`` is known)."""
+        return self._accel_acc if self.fs is not None else None
+
+    def _result(self, acc: AllanAccumulator | None, confidence: float,
+                alpha: Any) -> AllanResult | None:
+        if acc is None or self.fs is None or not np.any(acc.sums()[1] > 0):
+            return None
+        return acc.result(confidence, alpha=alpha)
+
+    def gyro_result(self, confidence: float = 0.683, *, alpha: Any = None) -> AllanResult | None:
+        """Pooled OADEV of the gyro [rad/s], shape (k, 3), or None before the first term."""
+        return self._result(self.gyro_accumulator, confidence, alpha)
+
+    def accel_result(self, confidence: float = 0.683, *,
+                     alpha: Any = None) -> AllanResult | None:
+        """Pooled OADEV of the accelerometer [m/s^2], shape (k, 3), or None before the first
+        term."""
+        return self._result(self.accel_accumulator, confidence, alpha)
+
+    def status(self) -> AnalyzerStatus:
+        """Counters, state and warnings for diagnostics."""
+        if self.fs is None or self._tracker is None:
+            state = "estimating_fs"
+        elif self._tracker.window_open:
+            state = "static"
+        elif self._tracker.run_start is not None:
+            state = "settling"
+        else:
+            state = "moving"
+        mem = sum(acc.nbytes for acc in (self._gyro_acc, self._accel_acc) if acc is not None)
+        return AnalyzerStatus(fs=self.fs, state=state, counters=self.counters,
+                              warnings=tuple(self._warnings),
+                              held_samples=int(self._hold[0].shape[0]) + self._est_n,
+                              memory_bytes=int(mem))
