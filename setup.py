@@ -27,7 +27,8 @@ setup(
         "setuptools",
         "numpy>=1.24",
         "scipy>=1.10",
-        "pyyaml>=6",
+        # mcap brings zstandard and lz4 (chunk codecs used by the fast MCAP reader);
+        # rosbags reads sqlite3/ROS 1 bags and brings ruamel.yaml for metadata.yaml.
         "mcap>=1.1",
         "rosbags>=0.10",
     ],

@@ -151,16 +151,14 @@ def test_bias_instability_floor_monte_carlo() -> None:
 
 def test_averaged_ou_components_autocovariance() -> None:
     """Each flicker component is the interval average of an OU process: check its ACF."""
-    fs, T = 1.0, 0.7
-    # one component only: a band so narrow that flicker_components returns few T; instead
-    # drive the ARMA directly through NoiseGenerator internals is avoided: use the theory
+    from scipy.signal import lfilter
+
     from allan_ros.synth import _averaged_ou_arma
 
+    fs, T = 1.0, 0.7
     phi, theta, e_sd, z_sd = _averaged_ou_arma(np.array([T]), 1.0 / fs)
     rng = np.random.default_rng(5)
     e = rng.standard_normal(400_000) * e_sd[0]
-    from scipy.signal import lfilter
-
     y = lfilter([1.0, theta[0]], [1.0, -phi[0]], e)[1000:]
     u = 1.0 / (fs * T)
     g0 = 2.0 * (u - 1.0 + np.exp(-u)) / u**2

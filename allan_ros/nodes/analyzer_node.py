@@ -1,19 +1,373 @@
-"""`allan_analyzer`: not implemented yet (tracked in issue 6)."""
+"""``allan_analyzer``: live Allan deviation and IEEE 952 noise terms of an IMU stream.
+
+Subscribes ``imu/data_raw`` (sensor_msgs/Imu, sensor-data QoS). Incoming messages are buffered
+and handed in batches to :class:`allan_ros.streaming.StreamingAnalyzer` (static detection,
+pooled overlapping Allan sums in bounded memory); every ``publish_period_s`` the pooled curves
+go through :func:`allan_ros.analysis.build_report` — the function the offline tool uses — and
+the result is published, latched (RELIABLE + TRANSIENT_LOCAL, depth 1):
+
+* ``allan/gyro/curve``, ``allan/accel/curve`` (std_msgs/Float64MultiArray, axis x field x tau)
+* ``allan/gyro/noise``, ``allan/accel/noise`` (std_msgs/Float64MultiArray, axis x term x field)
+* ``allan/noise_covariance`` (sensor_msgs/Imu: per-sample covariance diagonals N^2 fs from the
+  fit, zero readings; what a Kalman filter puts in its measurement noise)
+* ``allan/gyro_bias`` (geometry_msgs/Vector3Stamped: mean rate of the last stop, rad/s)
+
+plus ``/diagnostics`` and, when ``republish_covariance`` is set, ``imu/data_cov`` (the input
+stream with its covariance diagonals filled from the fit). Services (std_srvs/Trigger):
+``~/reset`` and ``~/save`` (``imu.yaml``, ``report.json``, ``allan.csv`` [, ``allan.png``] into
+``output_dir``, same format as ``allan_offline``); it also saves on shutdown when
+``output_dir`` is set.
+"""
 
 from __future__ import annotations
 
-import argparse
+import math
 import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from allan_ros.analysis import AnalysisConfig, build_report
+from allan_ros.nodes.common import (
+    DIAGNOSTICS_QOS,
+    ERROR,
+    LATCHED_QOS,
+    OK,
+    SENSOR_QOS,
+    STALE,
+    WARN,
+    Param,
+    declare,
+    diagnostic_array,
+    reject_read_only,
+    run,
+    status,
+    strip_help,
+)
+from allan_ros.nodes.messages import curve_msg, noise_msg
+from allan_ros.report import write_outputs
+from allan_ros.segments import DetectorConfig
+from allan_ros.streaming import StopEvent, StreamingAnalyzer, StreamingConfig
+
+PARAMS = [
+    Param("fs_hz", 0.0, "nominal IMU rate [Hz]; 0 estimates it from the stamps", 0.0, 10000.0,
+          read_only=True),
+    Param("points_per_decade", 10, "tau grid density (log-spaced averaging factors)", 1, 100,
+          read_only=True),
+    Param("tau_max_s", 1000.0, "largest averaging time [s]; memory grows with it (README)",
+          0.01, 100000.0, read_only=True),
+    Param("static_window_s", 1.0, "static detector window [s]", 0.01, 60.0, read_only=True),
+    Param("gyro_noise_sigma", 0.01, "detector: per-sample gyro noise [rad/s]", 1e-9, 10.0,
+          read_only=True),
+    Param("accel_noise_sigma", 0.05, "detector: per-sample accel noise [m/s^2]", 1e-9, 100.0,
+          read_only=True),
+    Param("static_threshold", 12.0, "detector threshold on the test statistic (static below)",
+          1e-3, 1e6, read_only=True),
+    Param("static_hysteresis", 1.25, "detector hysteresis factor (>= 1)", 1.0, 100.0,
+          read_only=True),
+    Param("min_static_s", 5.0, "minimum duration of a static window [s]", 0.0, 3600.0,
+          read_only=True),
+    Param("gyro_limit", 0.0, "saturation limit [rad/s]: a sample at it ends the window; 0 = off",
+          0.0, 1000.0, read_only=True),
+    Param("accel_limit", 0.0, "saturation limit [m/s^2]; 0 = off", 0.0, 10000.0,
+          read_only=True),
+    Param("max_gap_factor", 1.5, "a stamp step above this many periods ends the window",
+          1.01, 1000.0, read_only=True),
+    Param("publish_period_s", 10.0, "period of the curve/fit publication [s]", 0.1, 3600.0,
+          read_only=True),
+    Param("batch_period_s", 0.1, "period of the batched processing of buffered samples [s]",
+          0.001, 10.0, read_only=True),
+    Param("confidence", 0.683, "two-sided confidence level of the deviation bounds", 0.01, 0.999),
+    Param("kalibr_mode", "max", "per-axis combination for imu.yaml: 'max' (worst axis) or "
+          "'mean'", choices=("max", "mean")),
+    Param("max_gyro_noise_density", 0.0, "WARN above this white gyro noise [rad/s/sqrt(Hz)]; "
+          "0 = off", 0.0, 10.0),
+    Param("max_accel_noise_density", 0.0, "WARN above this white accel noise "
+          "[m/s^2/sqrt(Hz)]; 0 = off", 0.0, 100.0),
+    Param("max_gyro_bias_instability", 0.0, "WARN above this gyro bias instability [rad/s]; "
+          "0 = off", 0.0, 10.0),
+    Param("stale_timeout_s", 2.0, "diagnostics go STALE after this long without data [s]",
+          0.1, 3600.0),
+    Param("output_dir", "", "directory for ~/save and the save on shutdown; '' = none"),
+    Param("republish_covariance", False, "republish the input on imu/data_cov with covariance "
+          "diagonals from the fit", read_only=True),
+]
+
+
+def streaming_config(values: dict[str, Any]) -> StreamingConfig:
+    """The :class:`StreamingConfig` the parameters describe."""
+    det = DetectorConfig(window_s=values["static_window_s"],
+                         gyro_sigma=values["gyro_noise_sigma"],
+                         accel_sigma=values["accel_noise_sigma"],
+                         threshold=values["static_threshold"],
+                         hysteresis=values["static_hysteresis"],
+                         min_static_s=values["min_static_s"])
+    return StreamingConfig(
+        fs=values["fs_hz"] or None, points_per_decade=int(values["points_per_decade"]),
+        tau_max_s=float(values["tau_max_s"]), detector=det,
+        gyro_limit=values["gyro_limit"] or None, accel_limit=values["accel_limit"] or None,
+        max_gap_factor=float(values["max_gap_factor"]))
+
+
+class AllanAnalyzerNode(Node):
+    """Thin wrapper around :class:`StreamingAnalyzer`; see the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("allan_analyzer", **kwargs)
+        self.values = declare(self, PARAMS)
+        self.add_on_set_parameters_callback(reject_read_only(PARAMS))
+        self.add_on_set_parameters_callback(self._on_params)
+        self.analyzer = StreamingAnalyzer(streaming_config(self.values))
+        self._buf_t: list[float] = []
+        self._buf: list[tuple[float, float, float, float, float, float]] = []
+        self._last_data = -math.inf
+        self.received = 0
+        self.report: dict[str, Any] | None = None
+        self.last_stop: StopEvent | None = None
+        self.publish_errors = 0
+        self._last_error = ""
+        self._white_var: dict[str, np.ndarray] = {}
+
+        self.sub = self.create_subscription(Imu, "imu/data_raw", self._on_imu, SENSOR_QOS)
+        self.topic = self.sub.topic_name
+        pub = self.create_publisher
+        self.pub_curve = {s: pub(Float64MultiArray, f"allan/{s}/curve", LATCHED_QOS)
+                          for s in ("gyro", "accel")}
+        self.pub_noise = {s: pub(Float64MultiArray, f"allan/{s}/noise", LATCHED_QOS)
+                          for s in ("gyro", "accel")}
+        self.pub_cov = pub(Imu, "allan/noise_covariance", LATCHED_QOS)
+        self.pub_bias = pub(Vector3Stamped, "allan/gyro_bias", LATCHED_QOS)
+        self.pub_diag = pub(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.pub_republish = (pub(Imu, "imu/data_cov", SENSOR_QOS)
+                              if self.values["republish_covariance"] else None)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/save", self._on_save)
+        self.create_timer(float(self.values["batch_period_s"]), self._on_batch)
+        self.create_timer(float(self.values["publish_period_s"]), self._on_publish)
+        self.create_timer(1.0, self._on_diagnostics)
+
+    def _on_params(self, changes: list[Any]) -> Any:
+        from rcl_interfaces.msg import SetParametersResult
+
+        for change in changes:
+            if change.name == "kalibr_mode" and change.value not in ("max", "mean"):
+                return SetParametersResult(successful=False, reason="kalibr_mode: max or mean")
+        for change in changes:
+            self.values[change.name] = change.value
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ input
+    def _on_imu(self, msg: Imu) -> None:
+        """Buffer only (cheap); the batch timer does the numerics vectorised."""
+        st = msg.header.stamp
+        w, a = msg.angular_velocity, msg.linear_acceleration
+        self.received += 1
+        self._buf_t.append(st.sec + st.nanosec * 1e-9)
+        self._buf.append((w.x, w.y, w.z, a.x, a.y, a.z))
+        self._last_data = time.monotonic()
+        if self.pub_republish is not None and "gyro" in self._white_var:
+            out = Imu()
+            out.header = msg.header
+            out.orientation_covariance = list(msg.orientation_covariance)
+            out.angular_velocity = w
+            out.linear_acceleration = a
+            out.angular_velocity_covariance = _diag3(self._white_var["gyro"])
+            out.linear_acceleration_covariance = _diag3(self._white_var["accel"])
+            self.pub_republish.publish(out)
+
+    def _on_batch(self) -> None:
+        if not self._buf:
+            return
+        t = np.asarray(self._buf_t, dtype=np.float64)
+        v = np.asarray(self._buf, dtype=np.float64)
+        self._buf_t, self._buf = [], []
+        try:
+            events = self.analyzer.add(t, v[:, :3], v[:, 3:])
+        except Exception as exc:  # never let a callback die; count it in diagnostics
+            self.publish_errors += 1
+            self._last_error = f"analysis: {exc}"
+            self.get_logger().error(self._last_error)
+            return
+        for ev in events:
+            if isinstance(ev, StopEvent):
+                self.last_stop = ev
+                msg = Vector3Stamped()
+                msg.header.stamp = _to_time(ev.t_end)
+                msg.header.frame_id = "imu_link"
+                msg.vector.x, msg.vector.y, msg.vector.z = (float(x) for x in ev.gyro_mean)
+                self.pub_bias.publish(msg)
+            else:
+                self.get_logger().warn(
+                    f"sample rate changed ({ev.old_fs:.3f} -> {ev.measured_fs:.3f} Hz): "
+                    "analysis reset")
+
+    # ------------------------------------------------------------------ results
+    def compute_report(self) -> dict[str, Any] | None:
+        """The current report (schema 1) from the pooled sums, or None before any terms."""
+        conf = float(self.values["confidence"])
+        gyro = self.analyzer.gyro_result(conf)
+        accel = self.analyzer.accel_result(conf)
+        if gyro is None or accel is None:
+            return None
+        c = self.analyzer.counters
+        cfg = AnalysisConfig(confidence=conf, kalibr_mode=str(self.values["kalibr_mode"]),
+                             rostopic=self.topic, taus=int(self.values["points_per_decade"]))
+        windows = {"count": c.windows, "static_time_s": c.static_time_s,
+                   "samples_used": int(round(c.static_time_s * (self.analyzer.fs or 0))),
+                   "accepted": c.accepted}
+        meta = {"source": "live", "topic": self.topic, "counters": c.__dict__}
+        return build_report({"gyro": gyro, "accel": accel}, config=cfg, windows=windows,
+                            input_meta=meta)
+
+    def _on_publish(self) -> None:
+        try:
+            report = self.compute_report()
+        except Exception as exc:  # a fit failure must not kill the node
+            self.publish_errors += 1
+            self._last_error = f"fit: {exc}"
+            self.get_logger().error(self._last_error)
+            return
+        if report is None:
+            return
+        self.report = report
+        for s in ("gyro", "accel"):
+            block = report["sensors"][s]
+            self.pub_curve[s].publish(curve_msg(block))
+            self.pub_noise[s].publish(noise_msg(block))
+            self._white_var[s] = np.array([
+                _or_nan(block["axes"][a]["discrete_time"].get("white_noise_variance_per_sample"))
+                for a in ("x", "y", "z")])
+        cov = Imu()
+        cov.header.stamp = self.get_clock().now().to_msg()
+        cov.header.frame_id = "imu_link"
+        cov.orientation_covariance[0] = -1.0
+        cov.angular_velocity_covariance = _diag3(self._white_var["gyro"])
+        cov.linear_acceleration_covariance = _diag3(self._white_var["accel"])
+        self.pub_cov.publish(cov)
+
+    # ------------------------------------------------------------------ health
+    def diagnostics(self) -> list[Any]:
+        """One DiagnosticStatus per sensor (built from the last report and the counters)."""
+        st = self.analyzer.status()
+        c = st.counters
+        stale = time.monotonic() - self._last_data > float(self.values["stale_timeout_s"])
+        common = [("state", st.state), ("fs_hz", st.fs or 0.0), ("received", self.received),
+                  ("static_time_s", c.static_time_s), ("windows", c.windows),
+                  ("accepted", c.accepted), ("rejected_nan", c.rejected_nan),
+                  ("rejected_out_of_order", c.rejected_out_of_order),
+                  ("rejected_duplicate", c.rejected_duplicate), ("saturated", c.saturated),
+                  ("gaps", c.gaps), ("rate_changes", c.rate_changes),
+                  ("memory_bytes", st.memory_bytes)]
+        limits = {"gyro": {"white_noise": self.values["max_gyro_noise_density"],
+                           "bias_instability": self.values["max_gyro_bias_instability"]},
+                  "accel": {"white_noise": self.values["max_accel_noise_density"]}}
+        out = []
+        for sensor in ("gyro", "accel"):
+            values: list[tuple[str, Any]] = list(common)
+            warnings: list[str] = []
+            block = (self.report or {}).get("sensors", {}).get(sensor)
+            if block:
+                for axis, ax in block["axes"].items():
+                    for term, d in ax["terms"].items():
+                        values.append((f"{axis}.{term} [{d.get('unit', '')}]",
+                                       _fmt(d.get("value"), d.get("identifiable"))))
+                        lim = limits[sensor].get(term, 0.0)
+                        if lim and d.get("value") and d.get("identifiable") and d["value"] > lim:
+                            warnings.append(f"{axis} {term} {d['value']:.3g} > {lim:.3g}")
+                    for adv in ax.get("record_advice_text", []) or []:
+                        warnings.append(f"{axis}: {adv}")
+            if self.publish_errors:
+                level, msg = ERROR, self._last_error
+            elif stale:
+                level, msg = STALE, f"no data on {self.topic} for > "\
+                    f"{self.values['stale_timeout_s']} s"
+            elif block is None:
+                level, msg = WARN, f"collecting static data ({st.state})"
+            elif warnings:
+                level, msg = WARN, "; ".join(warnings[:3])
+            else:
+                level, msg = OK, f"{c.static_time_s:.0f} s static in {c.windows} windows"
+            out.append(status(f"allan_analyzer: {sensor}", self.topic, level, msg, values))
+        return out
+
+    def _on_diagnostics(self) -> None:
+        self.pub_diag.publish(diagnostic_array(self, self.diagnostics()))
+
+    # ------------------------------------------------------------------ services
+    def _on_reset(self, request: Any, response: Any) -> Any:
+        self.analyzer.reset()
+        self.report = None
+        self.publish_errors = 0
+        response.success, response.message = True, "analysis reset"
+        return response
+
+    def save(self) -> dict[str, Path]:
+        """Write the current report into ``output_dir`` (atomically); raises on failure."""
+        out = str(self.values["output_dir"])
+        if not out:
+            raise ValueError("output_dir is not set")
+        self._on_batch()
+        report = self.compute_report()
+        if report is None:
+            raise ValueError("no static data analysed yet")
+        return write_outputs(report, out)
+
+    def _on_save(self, request: Any, response: Any) -> Any:
+        try:
+            written = self.save()
+        except Exception as exc:
+            response.success, response.message = False, f"not saved: {exc}"
+            return response
+        response.success = True
+        response.message = "wrote " + ", ".join(str(p) for p in written.values())
+        return response
+
+    def destroy_node(self) -> None:
+        """Save on shutdown when ``output_dir`` is set, then destroy."""
+        if self.values.get("output_dir"):
+            try:
+                self.save()
+            except Exception as exc:
+                self.get_logger().warn(f"no save on shutdown: {exc}")
+        super().destroy_node()
+
+
+def _to_time(t: float) -> Any:
+    from builtin_interfaces.msg import Time
+
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _or_nan(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _diag3(var: np.ndarray) -> list[float]:
+    v = [0.0 if not math.isfinite(x) else float(x) for x in var]
+    return [v[0], 0.0, 0.0, 0.0, v[1], 0.0, 0.0, 0.0, v[2]]
+
+
+def _fmt(value: Any, identifiable: Any) -> str:
+    if value is None:
+        return "n/a"
+    return f"{value:.4g}" + ("" if identifiable else " (upper bound)")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; says plainly that the executable is not implemented yet."""
-    parser = argparse.ArgumentParser(
-        prog="allan_analyzer", description="not implemented yet (issue 6)"
-    )
-    parser.parse_known_args(argv)
-    print("allan_analyzer: not implemented yet (issue 6)", file=sys.stderr)
-    return 1
+    """``ros2 run allan_ros allan_analyzer [--ros-args ...]``."""
+    if strip_help(argv, "allan_analyzer", __doc__ or "", PARAMS):
+        return 0
+    args = None if argv is None else ["allan_analyzer", *argv]
+    return run(lambda: AllanAnalyzerNode(), args)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,16 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-SENSOR_QOS = qos_profile_sensor_data
+#: The sensor-data profile (best effort, volatile: compatible with every sensor publisher and
+#: subscriber that uses ``qos_profile_sensor_data``) but with a history deep enough for a whole
+#: FIFO burst: the driver publishes up to 32 samples per drain, and a depth of 5 would drop
+#: most of them at a subscriber whose executor is a moment late — gaps in an Allan record.
+SENSOR_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=500,
+    reliability=qos_profile_sensor_data.reliability,
+    durability=qos_profile_sensor_data.durability,
+)
 #: Latched results: a Kalman filter started later still receives the last curve/parameters.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -1,8 +1,10 @@
-"""``allan_demo``: the README's main job, without hardware.
+"""``allan_demo``: the README's main job — no hardware, faster than real time.
 
-Until the live analyzer lands (issue 6) the demo simulates one hour of a resting gyro with
-known IEEE 952 noise (:mod:`allan_ros.synth`), computes its overlapping Allan deviation with
-confidence bounds (:func:`allan_ros.allan.oadev`) and prints it beside the simulated truth.
+A simulated LSM9DS1 (register-level chip model with known IEEE 952 noise, stamps in simulated
+time) is read through the real driver logic (FIFO drain, scaling, stamp smoothing) and fed to
+the live analyzer's streaming core, exactly as ``lsm9ds1_driver`` + ``allan_analyzer`` do on a
+rig but without DDS in between. At the end it prints the fitted noise terms beside the simulated
+truth and writes ``imu.yaml``, ``report.json``, ``allan.csv`` and ``allan.png``.
 """
 
 from __future__ import annotations
@@ -10,40 +12,136 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
-from allan_ros.allan import oadev
-from allan_ros.synth import NoiseSpec, generate
+from allan_ros.analysis import AnalysisConfig, build_report
+from allan_ros.lsm9ds1 import DriverConfig, LSM9DS1Driver, SimulatedLSM9DS1
+from allan_ros.report import kalibr_yaml, write_outputs
+from allan_ros.streaming import StreamingAnalyzer, StreamingConfig
+from allan_ros.synth import NoiseSpec
+
+#: The simulated truth (per axis, SI): a consumer-grade MEMS IMU.
+GYRO_TRUTH = NoiseSpec(white=5.0e-4, bias_instability=5.0e-5, random_walk=2.0e-6, bias=0.01)
+ACCEL_TRUTH = NoiseSpec(white=2.0e-3, bias_instability=2.0e-4, random_walk=2.0e-5)
+_TRUTH_KEYS = {"white_noise": "white", "bias_instability": "bias_instability",
+               "random_walk": "random_walk"}
+
+
+class Progress:
+    """A one-line progress bar on stderr (quiet when not a TTY unless forced)."""
+
+    def __init__(self, total: float, label: str, enabled: bool = True) -> None:
+        self.total, self.label, self.enabled = total, label, enabled
+        self._last = -1.0
+        self._t0 = time.perf_counter()
+
+    def update(self, done: float) -> None:
+        if not self.enabled:
+            return
+        frac = min(1.0, done / self.total) if self.total > 0 else 1.0
+        if frac - self._last < 0.02 and frac < 1.0:
+            return
+        self._last = frac
+        bar = "#" * int(30 * frac)
+        elapsed = time.perf_counter() - self._t0
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f} %  {elapsed:6.1f} s")
+        if frac >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def simulate(duration_s: float, odr_hz: float, seed: int, *, read_period_s: float = 0.2,
+             progress: Progress | None = None) -> StreamingAnalyzer:
+    """Run the simulated chip + driver + streaming analyzer for ``duration_s`` simulated s."""
+    sim = SimulatedLSM9DS1(gyro_noise=GYRO_TRUTH, accel_noise=ACCEL_TRUTH, seed=seed,
+                           mag_noise=2e-7)
+    driver = LSM9DS1Driver(sim, DriverConfig(odr_hz=odr_hz), clock=lambda: sim.time,
+                           sleep=sim.advance)
+    analyzer = StreamingAnalyzer(StreamingConfig(tau_max_s=max(1.0, duration_s / 4.0)))
+    # keep the FIFO (32 samples) from overflowing: read faster than it fills
+    period = min(read_period_s, 0.8 * 32.0 / odr_hz)
+    while sim.time < duration_s:
+        sim.advance(period)
+        reading = driver.read()
+        imu = reading.imu
+        if len(imu):
+            analyzer.add(imu.t, imu.gyro, imu.accel)
+        if progress:
+            progress.update(sim.time)
+    analyzer.flush()
+    return analyzer
+
+
+def truth_table(report: dict, sensors: tuple[str, ...] = ("gyro", "accel")) -> str:
+    """Fitted terms (mean over axes, 95 % interval) beside the simulated truth."""
+    truth = {"gyro": GYRO_TRUTH, "accel": ACCEL_TRUTH}
+    lines = [f"{'sensor':6} {'term':17} {'fitted (mean of x,y,z)':>24} {'95 % interval':>25}"
+             f" {'truth':>10}  unit"]
+    for s in sensors:
+        axes = report["sensors"][s]["axes"]
+        for term, key in _TRUTH_KEYS.items():
+            vals = [axes[a]["terms"][term] for a in ("x", "y", "z")]
+            v = np.mean([d["value"] or 0.0 for d in vals])
+            lo = np.mean([d["lo95"] or 0.0 for d in vals])
+            hi = np.mean([d["hi95"] if d["hi95"] is not None else math.nan for d in vals])
+            ident = all(d["identifiable"] for d in vals)
+            flag = "" if ident else " (bound)"
+            lines.append(f"{s:6} {term:17} {v:>16.4e}{flag:>8} [{lo:10.3e}, {hi:10.3e}]"
+                         f" {getattr(truth[s], key):10.3e}  {vals[0]['unit']}")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the demo; returns the process exit code."""
-    parser = argparse.ArgumentParser(prog="allan_demo", description=__doc__)
-    parser.add_argument("--duration", type=float, default=3600.0, help="simulated seconds")
-    parser.add_argument("--rate", type=float, default=100.0, help="sample rate [Hz]")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--out", type=Path, default=None, help="directory for allan.csv")
+    parser = argparse.ArgumentParser(prog="allan_demo", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--duration", type=float, default=3600.0,
+                        help="simulated time [s] (default 3600)")
+    parser.add_argument("--odr", type=float, default=119.0,
+                        help="LSM9DS1 output data rate [Hz] (default 119)")
+    parser.add_argument("--seed", type=int, default=1, help="noise seed (default 1)")
+    parser.add_argument("--out", type=Path, default=Path("allan_demo_out"),
+                        help="output directory (default ./allan_demo_out)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    spec = NoiseSpec(white=5e-4, bias_instability=5e-5, random_walk=2e-6, bias=0.01)
-    n = int(args.duration * args.rate)
-    rate = generate(spec, args.rate, n, axes=3, seed=args.seed)
-    r = oadev(rate, args.rate, taus="octave")
-    print(f"simulated gyro: N={spec.white:g} rad/s/sqrt(Hz), B={spec.bias_instability:g} rad/s,"
-          f" K={spec.random_walk:g} rad/s^2/sqrt(Hz); {n} samples at {args.rate:g} Hz")
-    print(f"{'tau [s]':>10} {'adev x':>11} {'[lo, hi] 68.3 %':>25} {'model':>11}")
-    for i, tau in enumerate(r.tau):
-        model = math.sqrt(spec.white**2 / tau + 2 * math.log(2) / math.pi
-                          * spec.bias_instability**2 + spec.random_walk**2 * tau / 3)
-        print(f"{tau:10.3f} {r.dev[i, 0]:11.4e} [{r.lo[i, 0]:11.4e}, {r.hi[i, 0]:11.4e}]"
-              f" {model:11.4e}")
-    if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        rows = np.column_stack([r.tau, r.dev, r.lo, r.hi, r.n])
-        np.savetxt(args.out / "allan.csv", rows, delimiter=",",
-                   header="tau_s,dev_x,dev_y,dev_z,lo_x,lo_y,lo_z,hi_x,hi_y,hi_z,n")
-        print(f"wrote {args.out / 'allan.csv'}")
+    if not (args.duration > 0):
+        parser.error("--duration must be > 0")
+    t0 = time.perf_counter()
+    progress = Progress(args.duration, "simulating", enabled=not args.quiet)
+    try:
+        analyzer = simulate(args.duration, args.odr, args.seed, progress=progress)
+    except ValueError as exc:
+        print(f"allan_demo: {exc}", file=sys.stderr)
+        return 2
+    gyro, accel = analyzer.gyro_result(), analyzer.accel_result()
+    if gyro is None or accel is None:
+        print("allan_demo: no static data was analysed (duration too short?)", file=sys.stderr)
+        return 1
+    c = analyzer.counters
+    windows = {"count": c.windows, "static_time_s": c.static_time_s, "accepted": c.accepted}
+    report = build_report({"gyro": gyro, "accel": accel}, config=AnalysisConfig(),
+                          windows=windows,
+                          input_meta={"source": "allan_demo (simulated LSM9DS1)",
+                                      "odr_hz": args.odr, "seed": args.seed,
+                                      "simulated_s": args.duration,
+                                      "truth": {"gyro": GYRO_TRUTH.__dict__,
+                                                "accel": ACCEL_TRUTH.__dict__}})
+    written = write_outputs(report, args.out)
+    wall = time.perf_counter() - t0
+    print(f"simulated {args.duration:.0f} s of an LSM9DS1 at {args.odr:g} Hz in {wall:.1f} s "
+          f"wall ({args.duration / wall:.0f}x real time); {c.accepted} samples, "
+          f"{c.static_time_s:.0f} s static in {c.windows} window(s)\n")
+    print(truth_table(report))
+    print("\nKalibr imu.yaml:\n" + kalibr_yaml(report["kalibr"], report.get("kalibr_notes")))
+    for kind, path in written.items():
+        print(f"wrote {kind:12} {path}")
+    if "allan.png" not in written:
+        from allan_ros.plot import MISSING_MATPLOTLIB
+
+        print(MISSING_MATPLOTLIB)
     return 0
 
 

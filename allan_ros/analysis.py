@@ -1,0 +1,196 @@
+"""One analysis for the live node and the offline tool: samples (or pooled sums) in, report out.
+
+Data flow::
+
+    ImuSamples --static_segments--> static, gap-free windows
+               --pooled_oavar-----> overlapping Allan sums per tau, pooled over the windows
+               --oadev_from_sums--> AllanResult (dev, EDF, confidence bounds) per sensor
+               --fit_result-------> IEEE 952 terms per axis (noise_model)
+               --build_report-----> report dict, schema 1 (report.py writes it)
+
+The analyzer node keeps the same pooled sums incrementally (``streaming.AllanAccumulator``) and
+calls :func:`build_report` on its ``AllanResult``; the offline tool calls :func:`analyze`, which
+computes the sums in one pass over the record. Same rule, same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from allan_ros import __version__
+from allan_ros.allan import AllanResult, oadev_from_sums, tau_grid
+from allan_ros.noise_model import axis_fit_to_dict, discrete_time, fit_result, kalibr_block
+from allan_ros.report import SCHEMA_VERSION
+from allan_ros.samples import ImuSamples
+from allan_ros.segments import DetectorConfig, static_segments
+from allan_ros.streaming import pooled_oavar
+
+AXES = ("x", "y", "z")
+UNITS = {"gyro": "rad/s", "accel": "m/s^2"}
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    """How a record is analysed.
+
+    Attributes
+    ----------
+    taus : str, int or array
+        Tau grid as for :func:`allan_ros.allan.oadev`: ``'octave'``, ``'decade'``, ``'all'``, an
+        int points per decade, or explicit seconds. Default 10 points per decade.
+    detect_static : bool
+        Run the static detector and pool only static windows (motion excluded). When false,
+        every gap-free stretch counts as one window.
+    detector : DetectorConfig
+        Static-detector settings (thresholds, hysteresis, minimum static duration).
+    max_gap_factor : float
+        A step between stamps larger than this many nominal periods splits a window.
+    confidence : float
+        Two-sided confidence level of the deviation bounds.
+    kalibr_mode : str
+        ``'max'`` (worst axis, default: a filter tuned to it is never over-confident) or
+        ``'mean'`` over the three axes.
+    rostopic : str
+        Topic written into ``imu.yaml``.
+    fs : float or None
+        Sample rate [Hz]; None estimates it from the median stamp step.
+    """
+
+    taus: Any = 10
+    detect_static: bool = True
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    max_gap_factor: float = 1.5
+    confidence: float = 0.683
+    kalibr_mode: str = "max"
+    rostopic: str = "/imu/data_raw"
+    fs: float | None = None
+
+
+def estimate_rate(t: np.ndarray) -> float:
+    """Nominal sample rate [Hz] from the median positive stamp step."""
+    dt = np.diff(np.asarray(t, dtype=float))
+    dt = dt[np.isfinite(dt) & (dt > 0)]
+    if dt.size == 0:
+        raise ValueError("cannot estimate the sample rate: fewer than two increasing stamps")
+    return float(1.0 / np.median(dt))
+
+
+def allan_results(samples: ImuSamples, config: AnalysisConfig,
+                  progress: Callable[[str], None] | None = None
+                  ) -> tuple[dict[str, AllanResult], dict[str, Any]]:
+    """Pooled overlapping Allan deviation of gyro and accel over the static windows.
+
+    Returns the results per sensor and a dict describing the windows used.
+    """
+    if len(samples) < 3:
+        raise ValueError(f"record too short: {len(samples)} samples")
+    fs = float(config.fs) if config.fs else estimate_rate(samples.t)
+    segments = static_segments(samples, config.detector, max_gap_factor=config.max_gap_factor,
+                               fs=fs, detect_static=config.detect_static)
+    lengths = np.array([b - a for a, b in segments], dtype=np.int64)
+    if lengths.size == 0 or lengths.max() < 3:
+        raise ValueError(
+            "no static window long enough for an Allan analysis: "
+            f"{len(samples)} samples, longest static window {int(lengths.max(initial=0))}"
+        )
+    m = tau_grid(int(lengths.max()), fs, config.taus, kind="oadev")
+    results: dict[str, AllanResult] = {}
+    n_used = int(lengths.sum())
+    for sensor in ("gyro", "accel"):
+        if progress:
+            progress(f"Allan sums: {sensor}")
+        rate = getattr(samples, sensor)
+        sumsq, count, n_samples = pooled_oavar(rate, fs, m, segments)
+        keep = count > 0
+        results[sensor] = oadev_from_sums(fs, m[keep], sumsq[keep], count[keep],
+                                          n_samples=int(n_samples), confidence=config.confidence)
+    windows = {
+        "count": int(lengths.size),
+        "samples_used": n_used,
+        "static_time_s": n_used / fs,
+        "longest_s": int(lengths.max()) / fs,
+        "samples_total": len(samples),
+    }
+    return results, windows
+
+
+def analyze(samples: ImuSamples, config: AnalysisConfig | None = None, *,
+            input_meta: Mapping[str, Any] | None = None,
+            progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The full offline analysis of one IMU record: the report dict (schema 1)."""
+    config = config or AnalysisConfig()
+    t0 = time.perf_counter()
+    results, windows = allan_results(samples, config, progress)
+    if progress:
+        progress("fitting the noise model")
+    report = build_report(results, config=config, windows=windows, input_meta=input_meta)
+    report["analysis"]["compute_time_s"] = time.perf_counter() - t0
+    return report
+
+
+def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
+                 windows: Mapping[str, Any] | None = None,
+                 input_meta: Mapping[str, Any] | None = None,
+                 units: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """Fit every axis of every sensor and assemble the report (schema 1).
+
+    ``results`` maps sensor names (``gyro``, ``accel``, or anything else, e.g. ``data``) to
+    their :class:`AllanResult`; a Kalibr block is added when both gyro and accel are present.
+    """
+    units = {**UNITS, **(units or {})}
+    fs = None
+    sensors: dict[str, Any] = {}
+    fits: dict[str, list[Any]] = {}
+    for sensor, res in results.items():
+        fs = res.fs
+        fit_sensor = sensor if sensor in ("gyro", "accel") else "data"
+        axis_fits = fit_result(res, sensor=fit_sensor)
+        fits[sensor] = axis_fits
+        dev = res.dev if res.dev.ndim == 2 else res.dev[:, None]
+        lo = res.lo if res.lo.ndim == 2 else res.lo[:, None]
+        hi = res.hi if res.hi.ndim == 2 else res.hi[:, None]
+        edf = res.edf if res.edf.ndim == 2 else res.edf[:, None]
+        names = AXES if dev.shape[1] == 3 else tuple(f"c{i}" for i in range(dev.shape[1]))
+        axes = {}
+        for i, name in enumerate(names):
+            ax = {
+                "curve": {"tau": res.tau, "dev": dev[:, i], "lo": lo[:, i], "hi": hi[:, i],
+                          "n": res.n, "edf": edf[:, i]},
+            }
+            ax.update(axis_fit_to_dict(axis_fits[i], fit_sensor))
+            ax["discrete_time"] = discrete_time(axis_fits[i], res.fs)
+            axes[name] = ax
+        sensors[sensor] = {"unit": units.get(sensor, "input units"), "axes": axes}
+    report: dict[str, Any] = {
+        "schema": SCHEMA_VERSION,
+        "generator": f"allan_ros {__version__}",
+        "sample_rate_hz": fs,
+        "duration_s": (windows or {}).get("static_time_s"),
+        "input": dict(input_meta or {}),
+        "analysis": {
+            "method": "overlapping Allan deviation of the integrated rate, pooled over static "
+                      "windows (NIST SP 1065 eq. 14; IEEE Std 952 model fit)",
+            "confidence": config.confidence,
+            "taus": config.taus if isinstance(config.taus, (str, int)) else "explicit",
+            "detect_static": config.detect_static,
+            "windows": dict(windows or {}),
+            "kalibr_mode": config.kalibr_mode,
+        },
+        "sensors": sensors,
+    }
+    if "gyro" in fits and "accel" in fits and fs:
+        kal = kalibr_block(fits["gyro"], fits["accel"], fs, rostopic=config.rostopic,
+                           mode=config.kalibr_mode)
+        notes = list(kal.pop("notes", []) or [])
+        report["kalibr"] = kal
+        report["kalibr_notes"] = notes
+    duration = (input_meta or {}).get("duration_s")
+    if duration is not None and math.isfinite(float(duration)):
+        report["input"]["duration_s"] = float(duration)
+    return report

@@ -1,0 +1,273 @@
+"""Readers built on rosbags: rosbag2 (sqlite3, MCAP, compressed), ROS 1 bags, and the per-message
+CDR fallback of the fast MCAP reader.
+
+rosbags (https://gitlab.com/ternaris/rosbags) deserialises one message at a time (about 3e4
+Imu messages per second here); it is the reference the vectorised MCAP path is tested against
+and the reader for everything that path does not handle.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from pathlib import Path, PurePath
+from typing import Any
+
+import numpy as np
+
+from allan_ros.io import (
+    IMU_TYPE,
+    InputError,
+    ProgressCallback,
+    TopicArg,
+    check_time_base,
+    ns_to_seconds,
+    select_topics,
+    stamps_to_seconds,
+)
+from allan_ros.samples import ImuSamples
+
+_MAX_METADATA_BYTES = 16 << 20
+
+
+@functools.lru_cache(maxsize=1)
+def typestore() -> Any:
+    """The rosbags type store of ROS 2 Jazzy (cached)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def rosbag2_info(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` block of a rosbag2 directory's ``metadata.yaml``.
+
+    Raises
+    ------
+    InputError
+        Missing, oversized or malformed metadata.
+    """
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
+
+    meta = Path(path) / "metadata.yaml"
+    try:
+        if meta.stat().st_size > _MAX_METADATA_BYTES:
+            raise InputError(f"{meta}: metadata.yaml larger than {_MAX_METADATA_BYTES} bytes")
+        text = meta.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise InputError(f"{meta}: cannot read ({exc.strerror or exc})") from None
+    try:
+        doc = YAML(typ="safe").load(text)
+    except YAMLError as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"{meta}: not valid YAML ({first})") from None
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        raise InputError(f"{meta}: no rosbag2_bagfile_information block")
+    return info
+
+
+def rosbag2_storage(path: str | os.PathLike[str]) -> str:
+    """Storage of a rosbag2 directory: 'mcap', 'sqlite3', or 'compressed-mcap' etc.
+
+    Bags compressed by rosbag2 (``compression_mode`` file or message) are reported as
+    ``'compressed-<storage>'`` and read with rosbags.
+    """
+    info = rosbag2_info(path)
+    storage = str(info.get("storage_identifier", ""))
+    mode = str(info.get("compression_mode", "") or "").lower()
+    if mode and mode != "none":
+        return f"compressed-{storage}"
+    return storage
+
+
+def rosbag2_file_paths(path: str | os.PathLike[str]) -> list[Path]:
+    """The storage files of a rosbag2 directory, in the order of ``metadata.yaml``."""
+    info = rosbag2_info(path)
+    rel = info.get("relative_file_paths") or []
+    if not isinstance(rel, list):
+        raise InputError(f"{path}: metadata.yaml relative_file_paths is not a list")
+    return [Path(path) / PurePath(str(x)).name for x in rel]
+
+
+def decode_imu_cdr(
+    raw: bytes,
+) -> tuple[int, int, tuple[float, float, float], tuple[float, float, float], str]:
+    """Decode one CDR ``sensor_msgs/msg/Imu`` with rosbags.
+
+    Returns
+    -------
+    (sec, nanosec, angular_velocity xyz [rad/s], linear_acceleration xyz [m/s^2], frame_id)
+    """
+    msg = typestore().deserialize_cdr(raw, IMU_TYPE)
+    return _fields(msg)
+
+
+def _fields(
+    msg: Any,
+) -> tuple[int, int, tuple[float, float, float], tuple[float, float, float], str]:
+    st = msg.header.stamp
+    w = msg.angular_velocity
+    a = msg.linear_acceleration
+    return (
+        int(st.sec),
+        int(st.nanosec),
+        (float(w.x), float(w.y), float(w.z)),
+        (float(a.x), float(a.y), float(a.z)),
+        str(msg.header.frame_id),
+    )
+
+
+def _open_reader(path: Path) -> Any:
+    from rosbags.highlevel import AnyReader
+
+    try:
+        reader = AnyReader([path], default_typestore=typestore())
+        reader.open()
+    except InputError:
+        raise
+    except Exception as exc:  # rosbags raises many types; one clear line for the CLI
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"{path}: cannot open as a bag ({msg})") from None
+    return reader
+
+
+def _storage_name(path: Path) -> str:
+    if path.is_dir():
+        return f"rosbag2-{rosbag2_storage(path)}"
+    suffix = path.suffix.lower()
+    return {".bag": "ros1", ".db3": "sqlite3", ".mcap": "mcap"}.get(suffix, suffix.lstrip("."))
+
+
+def rosbags_topics(path: str | os.PathLike[str]) -> dict[str, tuple[str, int]]:
+    """``topic -> (message type, message count)`` via rosbags."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: no such file or directory")
+    reader = _open_reader(p)
+    try:
+        return {t: (info.msgtype or "", int(info.msgcount)) for t, info in reader.topics.items()}
+    finally:
+        reader.close()
+
+
+def read_rosbags(
+    path: str | os.PathLike[str],
+    *,
+    topic: TopicArg = None,
+    time_base: str = "header",
+    progress: ProgressCallback | None = None,
+) -> dict[str, tuple[ImuSamples, dict[str, Any]]]:
+    """Read Imu topics with rosbags (any rosbag2 storage, bare ``.db3``/``.mcap``, ROS 1).
+
+    Parameters and return value as :func:`allan_ros.io.read_bag`; ``reader`` is 'rosbags'.
+    Messages come in log-time order. A message that cannot be deserialised is counted in
+    ``n_lost_messages``; a failure of the bag itself raises InputError.
+    """
+    check_time_base(time_base)
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: no such file or directory")
+    storage = _storage_name(p)
+    reader = _open_reader(p)
+    try:
+        types = {t: info.msgtype or "" for t, info in reader.topics.items()}
+        topics = select_topics(types, topic, p)
+        conns = [c for c in reader.connections if c.topic in topics]
+        total = int(sum(c.msgcount for c in conns)) or 1
+        size = _size(p)
+        cols: dict[str, list[tuple[int, int, int, tuple[float, ...], tuple[float, ...]]]] = {
+            t: [] for t in topics
+        }
+        fids: dict[str, list[str]] = {t: [] for t in topics}
+        bad: dict[str, int] = {t: 0 for t in topics}
+        reason: dict[str, str] = {}
+        done = 0
+        try:
+            for conn, timestamp, raw in reader.messages(connections=conns):
+                done += 1
+                try:
+                    sec, nsec, gyro, accel, fid = _fields(reader.deserialize(raw, conn.msgtype))
+                except Exception as exc:  # undecodable message: count it
+                    bad[conn.topic] += 1
+                    reason[conn.topic] = f"{type(exc).__name__}: {exc}".splitlines()[0][:200]
+                    continue
+                cols[conn.topic].append((int(timestamp), sec, nsec, gyro, accel))
+                f = fids[conn.topic]
+                if fid not in f and len(f) < 10:
+                    f.append(fid)
+                if progress is not None and done % 4096 == 0:
+                    progress(int(size * done / total), size)
+        except InputError:
+            raise
+        except Exception as exc:  # corrupt storage in the middle of the bag
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise InputError(f"{p}: read failed after {done} messages ({msg})") from None
+    finally:
+        reader.close()
+    if progress is not None:
+        progress(size, size)
+    out: dict[str, tuple[ImuSamples, dict[str, Any]]] = {}
+    for t in topics:
+        rows = cols[t]
+        lost = []
+        if bad[t]:
+            lost.append(f"{bad[t]} messages could not be decoded ({reason[t]})")
+        if not rows:
+            if topic == "*" and len(topics) > 1:
+                continue
+            why = f"; {lost[0]}" if lost else ""
+            raise InputError(f"{p}: topic {t!r} has no readable messages{why}")
+        log_a = np.array([r[0] for r in rows], np.int64)
+        sec_a = np.array([r[1] for r in rows], np.int64)
+        nsec_a = np.array([r[2] for r in rows], np.int64)
+        gyro_a = np.array([r[3] for r in rows], np.float64).reshape(-1, 3)
+        accel_a = np.array([r[4] for r in rows], np.float64).reshape(-1, 3)
+        tt = (
+            stamps_to_seconds(sec_a, nsec_a) if time_base == "header" else ns_to_seconds(log_a)
+        )
+        fid = fids[t][0] if fids[t] else ""
+        notes = []
+        if time_base == "header" and not np.any(sec_a) and not np.any(nsec_a):
+            notes.append("all header stamps are zero; use time_base='log'")
+        if len(fids[t]) > 1:
+            notes.append(f"several frame ids on the topic: {fids[t]}")
+        samples = ImuSamples(tt, gyro_a, accel_a, fid)
+        out[t] = (
+            samples,
+            {
+                "path": str(p),
+                "storage": storage,
+                "topic": t,
+                "msgtype": IMU_TYPE,
+                "message_count": len(samples),
+                "frame_id": fid,
+                "frame_ids": list(fids[t]),
+                "time_base": time_base,
+                "reader": "rosbags",
+                "n_fallback": 0,
+                "lost": lost,
+                "n_lost_messages": int(bad[t]),
+                "notes": notes,
+            },
+        )
+    if not out:
+        raise InputError(f"{p}: no Imu topic has readable messages")
+    return out
+
+
+def _size(p: Path) -> int:
+    if p.is_dir():
+        return int(sum(f.stat().st_size for f in p.iterdir() if f.is_file()))
+    return int(p.stat().st_size)
+
+
+__all__ = [
+    "decode_imu_cdr",
+    "read_rosbags",
+    "rosbag2_file_paths",
+    "rosbag2_info",
+    "rosbag2_storage",
+    "rosbags_topics",
+    "typestore",
+]

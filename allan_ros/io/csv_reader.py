@@ -1,0 +1,388 @@
+"""CSV/TSV reader: IMU columns (t, gx..gz, ax..az) or generic columns (e.g. fractional frequency).
+
+Column mapping
+--------------
+``columns`` names the file's columns in order (``'t,gx,gy,gz,ax,ay,az'``; ``_`` or ``-`` skips
+a column; any other name is a generic data column; file columns beyond the list are ignored).
+Without ``columns`` a header line, if present (a first line with a non-numeric token), is mapped
+through common aliases (``time``, ``%time``, ``gyro_x``, ``angular_velocity.x``,
+``field.linear_acceleration.z``, ``acc_x`` ... with any ``[unit]``/``(unit)`` suffix removed).
+Without header: 7 columns are ``t,gx,gy,gz,ax,ay,az``, 6 are ``gx..az``, anything else is
+generic (``c0, c1, ...``) without time column.
+
+Units
+-----
+``gyro_unit`` 'rad/s' or 'deg/s'; ``accel_unit`` 'm/s^2' or 'g' (9.80665 m/s^2); ``time_unit``
+'s', 'ms', 'us' or 'ns' (a ``%time`` header, as written by ``rostopic echo -p``, means ns).
+Integer nanosecond time columns are parsed as int64 so that epoch stamps keep their resolution.
+
+Missing values
+--------------
+Empty cells, ``nan``, ``NA``, ``null`` become NaN; rows with a NaN in the time or data columns
+are flagged in ``CsvData.valid`` (``nan_policy='mask'``, default) or rejected
+(``nan_policy='raise'``). Nothing is interpolated.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from allan_ros.io import InputError, stamps_to_seconds
+from allan_ros.samples import ImuSamples
+
+G0 = 9.80665
+"""Standard gravity [m/s^2] (the unit 'g')."""
+
+IMU_COLUMNS = ("gx", "gy", "gz", "ax", "ay", "az")
+_GYRO_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0, "dps": np.pi / 180.0}
+_ACCEL_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "g": G0}
+_TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+_SKIP = ("_", "-", "")
+_MISSING = ("", "nan", "na", "n/a", "null", "none", "-nan", "+nan")
+
+_ALIASES: dict[str, str] = {}
+for _canon, _names in {
+    "t": ("t", "time", "times", "timestamp", "stamp", "ts", "sec", "secs", "seconds", "time_s",
+          "%time", "header.stamp", "field.header.stamp", "time_sec"),
+    "gx": ("gx", "gyro_x", "gyr_x", "gyrox", "wx", "omega_x", "angular_velocity.x",
+           "angular_velocity_x", "field.angular_velocity.x", "gyro.x", "w_x", "rate_x"),
+    "gy": ("gy", "gyro_y", "gyr_y", "gyroy", "wy", "omega_y", "angular_velocity.y",
+           "angular_velocity_y", "field.angular_velocity.y", "gyro.y", "w_y", "rate_y"),
+    "gz": ("gz", "gyro_z", "gyr_z", "gyroz", "wz", "omega_z", "angular_velocity.z",
+           "angular_velocity_z", "field.angular_velocity.z", "gyro.z", "w_z", "rate_z"),
+    "ax": ("ax", "accel_x", "acc_x", "accx", "a_x", "linear_acceleration.x",
+           "linear_acceleration_x", "field.linear_acceleration.x", "accel.x"),
+    "ay": ("ay", "accel_y", "acc_y", "accy", "a_y", "linear_acceleration.y",
+           "linear_acceleration_y", "field.linear_acceleration.y", "accel.y"),
+    "az": ("az", "accel_z", "acc_z", "accz", "a_z", "linear_acceleration.z",
+           "linear_acceleration_z", "field.linear_acceleration.z", "accel.z"),
+}.items():
+    for _n in _names:
+        _ALIASES[_n] = _canon
+
+
+@dataclass(frozen=True)
+class CsvData:
+    """Columns read from a CSV/TSV file, in SI units.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    names : tuple of str
+        Names of the columns of ``data`` (canonical ``gx..az`` for IMU columns).
+    data : ndarray, shape (n, c)
+        The data columns, float64; gyro columns in rad/s, accel columns in m/s^2, generic
+        columns as in the file.
+    t : ndarray, shape (n,), or None
+        Sample times in seconds, if the file has a time column.
+    rate_hz : float
+        The given rate, else 1 / median of the positive time steps [Hz].
+    valid : ndarray of bool, shape (n,)
+        Rows without NaN in ``t`` and ``data``.
+    header : tuple of str or None
+        The raw header tokens, if the file has a header line.
+    """
+
+    path: str
+    names: tuple[str, ...]
+    data: np.ndarray
+    t: np.ndarray | None
+    rate_hz: float
+    valid: np.ndarray
+    header: tuple[str, ...] | None = None
+
+    def __len__(self) -> int:
+        return int(self.data.shape[0])
+
+    @property
+    def n_invalid(self) -> int:
+        """Number of rows with a NaN."""
+        return int(self.valid.size - np.count_nonzero(self.valid))
+
+    @property
+    def has_imu(self) -> bool:
+        """True if all six IMU columns gx..az are present."""
+        return all(c in self.names for c in IMU_COLUMNS)
+
+    def column(self, name: str) -> np.ndarray:
+        """One data column by name (a view)."""
+        try:
+            return self.data[:, self.names.index(name)]
+        except ValueError:
+            raise KeyError(f"no column {name!r} (columns: {', '.join(self.names)})") from None
+
+    def times(self) -> np.ndarray:
+        """``t``, or ``arange(n) / rate_hz`` when the file has no time column [s]."""
+        if self.t is not None:
+            return self.t
+        return np.arange(len(self), dtype=np.float64) / self.rate_hz
+
+    def to_imu(self, frame_id: str = "", *, drop_invalid: bool = True) -> ImuSamples:
+        """The IMU columns as ImuSamples (rows with NaN dropped unless ``drop_invalid=False``).
+
+        Raises
+        ------
+        InputError
+            If the file has no complete set of gx..az columns.
+        """
+        if not self.has_imu:
+            raise InputError(
+                f"{self.path}: no IMU columns gx,gy,gz,ax,ay,az (columns: "
+                f"{', '.join(self.names)}); map them with columns='t,gx,gy,gz,ax,ay,az'"
+            )
+        idx = [self.names.index(c) for c in IMU_COLUMNS]
+        block = self.data[:, idx]
+        t = self.times()
+        if drop_invalid and self.n_invalid:
+            block = block[self.valid]
+            t = t[self.valid]
+        return ImuSamples(t, block[:, :3], block[:, 3:], frame_id)
+
+
+def _normalise(name: str) -> str:
+    s = name.strip().strip("\"'").strip().lower()
+    s = re.sub(r"\s*[\[(][^\])]*[\])]\s*$", "", s)
+    return s.replace(" ", "_")
+
+
+def _parse_columns(columns: str | Sequence[str]) -> list[str]:
+    names = columns.split(",") if isinstance(columns, str) else list(columns)
+    out = [str(n).strip() for n in names]
+    if not [n for n in out if n not in _SKIP]:
+        raise ValueError("columns: no column named")
+    for n in out:
+        if n not in _SKIP and out.count(n) > 1:
+            raise ValueError(f"columns: {n!r} given twice")
+    return out
+
+
+def _split(line: str, delimiter: str | None) -> list[str]:
+    return line.split(delimiter) if delimiter is not None else line.split()
+
+
+def _is_number(tok: str) -> bool:
+    t = tok.strip().strip("\"'").lower()
+    if t in _MISSING:
+        return True
+    try:
+        float(t)
+    except ValueError:
+        return False
+    return True
+
+
+def _first_line(path: Path, comments: str) -> tuple[int, str | None]:
+    """Index (0-based, counting every line) and text of the first non-blank, non-comment line."""
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for i, line in enumerate(f):
+            s = line.strip()
+            if s and not s.startswith(comments):
+                return i, line.rstrip("\r\n")
+    return -1, None
+
+
+def _slow_parse(
+    path: Path, skip: int, delimiter: str | None, usecols: list[int], comments: str
+) -> np.ndarray:
+    """Line-by-line parse that turns missing cells into NaN and names the first bad cell."""
+    rows: list[list[float]] = []
+    need = max(usecols) + 1
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for lineno, line in enumerate(f, start=1):
+            if lineno <= skip:
+                continue
+            s = line.strip()
+            if not s or s.startswith(comments):
+                continue
+            toks = _split(line.rstrip("\r\n"), delimiter)
+            if len(toks) < need:
+                raise InputError(
+                    f"{path}:{lineno}: {len(toks)} columns, expected at least {need}"
+                )
+            row = []
+            for j in usecols:
+                tok = toks[j].strip().strip("\"'")
+                if tok.lower() in _MISSING:
+                    row.append(np.nan)
+                    continue
+                try:
+                    row.append(float(tok))
+                except ValueError:
+                    raise InputError(
+                        f"{path}:{lineno}: column {j + 1}: {tok[:40]!r} is not a number"
+                    ) from None
+            rows.append(row)
+    return np.array(rows, dtype=np.float64).reshape(-1, len(usecols))
+
+
+def read_csv(
+    path: str | os.PathLike[str],
+    *,
+    columns: str | Sequence[str] | None = None,
+    delimiter: str | None = None,
+    rate_hz: float | None = None,
+    gyro_unit: str = "rad/s",
+    accel_unit: str = "m/s^2",
+    time_unit: str | None = None,
+    nan_policy: str = "mask",
+    comments: str = "#",
+) -> CsvData:
+    """Read a CSV/TSV/whitespace-separated file of IMU or generic samples.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    columns : str or sequence of str, optional
+        Names of the file columns in order, e.g. ``'t,gx,gy,gz,ax,ay,az'`` or ``'y'`` (see the
+        module docstring); default: from the header or the column count.
+    delimiter : str, optional
+        Default: tab if the first line has one, else ',' or ';', else whitespace.
+    rate_hz : float, optional
+        Sample rate [Hz]; required when there is no time column.
+    gyro_unit : {'rad/s', 'deg/s'}
+        Unit of the gyro columns in the file (converted to rad/s).
+    accel_unit : {'m/s^2', 'g'}
+        Unit of the accel columns in the file (converted to m/s^2).
+    time_unit : {'s', 'ms', 'us', 'ns'}, optional
+        Unit of the time column; default 's' (``'ns'`` for a ``%time`` header).
+    nan_policy : {'mask', 'raise'}
+        'mask': flag rows with NaN in ``valid``; 'raise': InputError naming the first such row.
+    comments : str
+        Lines starting with this are skipped.
+
+    Returns
+    -------
+    CsvData
+
+    Raises
+    ------
+    InputError
+        Missing/empty file, non-numeric cells, ragged rows, no time column and no rate, NaN
+        with ``nan_policy='raise'``.
+    ValueError
+        Bad arguments (unknown unit, bad columns spec).
+    """
+    if gyro_unit not in _GYRO_UNITS:
+        raise ValueError(f"gyro_unit must be one of {sorted(_GYRO_UNITS)}, got {gyro_unit!r}")
+    if accel_unit not in _ACCEL_UNITS:
+        raise ValueError(
+            f"accel_unit must be one of {sorted(_ACCEL_UNITS)}, got {accel_unit!r}"
+        )
+    if time_unit is not None and time_unit not in _TIME_UNITS:
+        raise ValueError(f"time_unit must be one of {sorted(_TIME_UNITS)}, got {time_unit!r}")
+    if nan_policy not in ("mask", "raise"):
+        raise ValueError(f"nan_policy must be 'mask' or 'raise', got {nan_policy!r}")
+    if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz must be a positive number, got {rate_hz!r}")
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such file")
+    first_idx, first = _first_line(p, comments)
+    if first is None:
+        raise InputError(f"{p}: no data (empty CSV file)")
+    if delimiter is None:
+        delimiter = next((d for d in ("\t", ",", ";") if d in first), None)
+    toks = _split(first, delimiter)
+    ncols = len(toks)
+    has_header = not all(_is_number(x) for x in toks)
+    header = tuple(x.strip().strip("\"'") for x in toks) if has_header else None
+    skip = first_idx + 1 if has_header else first_idx
+
+    if columns is not None:
+        names = _parse_columns(columns)
+        if len(names) > ncols:
+            raise InputError(f"{p}: {len(names)} columns named but the file has {ncols}")
+    elif header is not None:
+        names = []
+        for h in header:
+            c = _ALIASES.get(_normalise(h), _normalise(h) or "_")
+            names.append(c if c not in names else "_")
+        if all(c in names for c in IMU_COLUMNS):
+            names = [c if c in ("t", *IMU_COLUMNS) else "_" for c in names]
+    elif ncols == 7:
+        names = ["t", *IMU_COLUMNS]
+    elif ncols == 6:
+        names = list(IMU_COLUMNS)
+    else:
+        names = [f"c{j}" for j in range(ncols)]
+    if time_unit is None:
+        raw_t = header[names.index("t")] if header is not None and "t" in names else ""
+        time_unit = "ns" if raw_t.strip().lower() == "%time" else "s"
+
+    usecols = [j for j, n in enumerate(names) if n not in _SKIP]
+    used = [names[j] for j in usecols]
+    try:
+        table = np.loadtxt(
+            p, delimiter=delimiter, skiprows=skip, usecols=usecols, comments=comments,
+            ndmin=2, dtype=np.float64, encoding="utf-8",
+        )
+    except ValueError:
+        table = _slow_parse(p, skip, delimiter, usecols, comments)
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    if table.shape[0] == 0:
+        raise InputError(f"{p}: no data rows")
+
+    t: np.ndarray | None = None
+    if "t" in used:
+        k = used.index("t")
+        t = table[:, k] * _TIME_UNITS[time_unit]
+        if time_unit == "ns":
+            t = _ns_column(p, skip, delimiter, usecols[k], comments, table[:, k])
+        table = np.delete(table, k, axis=1)
+        used.remove("t")
+    if not used:
+        raise InputError(f"{p}: only a time column, no data columns")
+    data = table
+    for j, n in enumerate(used):
+        if n in ("gx", "gy", "gz"):
+            data[:, j] *= _GYRO_UNITS[gyro_unit]
+        elif n in ("ax", "ay", "az"):
+            data[:, j] *= _ACCEL_UNITS[accel_unit]
+    valid = np.asarray(~np.isnan(data).any(axis=1), dtype=bool)
+    if t is not None:
+        valid &= ~np.isnan(t)
+    if nan_policy == "raise" and not valid.all():
+        row = int(np.argmin(valid))
+        raise InputError(
+            f"{p}: {int(np.count_nonzero(~valid))} rows with NaN or empty cells "
+            f"(first: data row {row + 1})"
+        )
+    if rate_hz is None:
+        if t is None:
+            raise InputError(f"{p}: no time column; give the sample rate (rate_hz)")
+        dt = np.diff(t[valid])
+        dt = dt[dt > 0]
+        if dt.size == 0:
+            raise InputError(f"{p}: cannot derive the rate from the time column")
+        rate = float(1.0 / np.median(dt))
+    else:
+        rate = float(rate_hz)
+    return CsvData(str(p), tuple(used), data, t, rate, valid, header)
+
+
+def _ns_column(
+    path: Path, skip: int, delimiter: str | None, col: int, comments: str, fallback: np.ndarray
+) -> np.ndarray:
+    """Re-read an integer-nanosecond time column exactly (int64) -> seconds."""
+    try:
+        ns = np.loadtxt(
+            path, delimiter=delimiter, skiprows=skip, usecols=[col], comments=comments,
+            ndmin=1, dtype=np.int64, encoding="utf-8",
+        ).reshape(-1)
+    except ValueError:
+        return fallback * 1e-9
+    if ns.shape != fallback.shape:
+        return fallback * 1e-9
+    return stamps_to_seconds(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+__all__ = ["G0", "IMU_COLUMNS", "CsvData", "read_csv"]

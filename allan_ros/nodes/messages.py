@@ -1,0 +1,104 @@
+"""Results <-> standard ROS 2 messages (std_msgs, sensor_msgs, geometry_msgs only).
+
+Layouts (documented in the README, pinned by ``test/test_messages.py``):
+
+``allan/<sensor>/curve`` — std_msgs/Float64MultiArray, 3-D, row-major::
+
+    dim[0] label "axis"  size 3   (x, y, z)
+    dim[1] label "field" size 5   (tau [s], adev, lower, upper, n_terms)
+    dim[2] label "tau"   size k
+    data[a * 5 * k + f * k + i]
+
+``allan/<sensor>/noise`` — std_msgs/Float64MultiArray, 3-D, row-major::
+
+    dim[0] label "axis"  size 3   (x, y, z)
+    dim[1] label "term"  size 5   (quantization, white_noise, bias_instability, random_walk,
+                                   rate_ramp)  — SI units, see the README
+    dim[2] label "field" size 7   (value, lo68, hi68, lo95, hi95, identifiable 0/1,
+                                   discrete variance per sample)
+    data[a * 35 + t * 7 + f];  a missing number is NaN.
+
+The labels carry the field names after a colon (``"field:tau,adev,lower,upper,n"``) so that a
+human reading ``ros2 topic echo`` sees them, but a consumer indexes by position.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+CURVE_FIELDS = ("tau", "adev", "lower", "upper", "n")
+TERMS = ("quantization", "white_noise", "bias_instability", "random_walk", "rate_ramp")
+TERM_FIELDS = ("value", "lo68", "hi68", "lo95", "hi95", "identifiable", "discrete_variance")
+AXES = ("x", "y", "z")
+
+
+def _array_msg(data: np.ndarray, dims: Sequence[tuple[str, int]]) -> Float64MultiArray:
+    msg = Float64MultiArray()
+    sizes = [s for _, s in dims]
+    strides = [int(np.prod(sizes[i:])) for i in range(len(sizes))]
+    msg.layout.dim = [MultiArrayDimension(label=label, size=int(size), stride=int(stride))
+                      for (label, size), stride in zip(dims, strides)]
+    msg.layout.data_offset = 0
+    msg.data = np.ascontiguousarray(data, dtype=np.float64).ravel().tolist()
+    return msg
+
+
+def curve_array(sensor_block: Mapping[str, Any]) -> np.ndarray:
+    """(3, 5, k) array of a report's sensor block: tau, adev, lower, upper, n per axis."""
+    axes = sensor_block["axes"]
+    k = len(axes[AXES[0]]["curve"]["tau"])
+    out = np.full((3, 5, k), np.nan)
+    for a, name in enumerate(AXES):
+        c = axes[name]["curve"]
+        for f, key in enumerate(("tau", "dev", "lo", "hi", "n")):
+            out[a, f] = np.asarray([np.nan if v is None else v for v in c[key]], dtype=float)
+    return out
+
+
+def curve_msg(sensor_block: Mapping[str, Any]) -> Float64MultiArray:
+    """The ``allan/<sensor>/curve`` message."""
+    arr = curve_array(sensor_block)
+    return _array_msg(arr, [("axis:x,y,z", 3), ("field:" + ",".join(CURVE_FIELDS), 5),
+                            ("tau", arr.shape[2])])
+
+
+def noise_array(sensor_block: Mapping[str, Any]) -> np.ndarray:
+    """(3, 5, 7) array of fitted terms: value, lo68, hi68, lo95, hi95, identifiable, variance.
+
+    The per-sample discrete variance is filled for white_noise (N^2 fs, the Imu covariance
+    diagonal) and random_walk (K^2 / fs, the bias random-walk variance per step).
+    """
+    out = np.full((3, 5, 7), np.nan)
+    for a, name in enumerate(AXES):
+        ax = sensor_block["axes"][name]
+        dt = ax.get("discrete_time", {})
+        for t, term in enumerate(TERMS):
+            d = ax["terms"][term]
+            for f, key in enumerate(TERM_FIELDS[:5]):
+                v = d.get(key)
+                out[a, t, f] = np.nan if v is None else float(v)
+            out[a, t, 5] = 1.0 if d.get("identifiable") else 0.0
+        out[a, 1, 6] = _num(dt.get("white_noise_variance_per_sample"))
+        out[a, 3, 6] = _num(dt.get("bias_random_walk_variance_per_step"))
+    return out
+
+
+def _num(v: Any) -> float:
+    return np.nan if v is None else float(v)
+
+
+def noise_msg(sensor_block: Mapping[str, Any]) -> Float64MultiArray:
+    """The ``allan/<sensor>/noise`` message."""
+    return _array_msg(noise_array(sensor_block), [("axis:x,y,z", 3),
+                                                  ("term:" + ",".join(TERMS), 5),
+                                                  ("field:" + ",".join(TERM_FIELDS), 7)])
+
+
+def unpack(msg: Float64MultiArray) -> np.ndarray:
+    """Reshape a Float64MultiArray by its layout (what a consumer does)."""
+    shape = [d.size for d in msg.layout.dim]
+    return np.asarray(msg.data, dtype=float)[msg.layout.data_offset:].reshape(shape)

@@ -1,0 +1,962 @@
+"""IEEE Std 952 / 1293 noise-model fit of an Allan-variance curve, per axis.
+
+Model (IEEE Std 952-1997 Annex C; IEEE Std 1293; El-Sheimy et al. 2008)::
+
+    AVAR(tau) = 3 Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2
+
+with, for a gyro (an accelerometer reads m/s for rad): Q quantization [rad], N white-rate noise
+density = angle random walk [rad/s/sqrt(Hz)], B bias instability [rad/s], K rate random walk
+[rad/s^2/sqrt(Hz)], R rate ramp [rad/s^2].
+
+Estimator
+---------
+The model is linear in ``c = (Q^2, N^2, B^2, K^2, R^2) >= 0``. Each curve point ``a_i`` (an
+overlapping AVAR estimate) is treated as ``model_i * chi2(nu_i) / nu_i`` with ``nu_i`` its
+equivalent degrees of freedom (EDF, Greenhall, from :class:`allan_ros.allan.AllanResult`), so
+``Var(a_i) = 2 model_i^2 / nu_i``. The fit maximises this chi-square (Gamma) likelihood under
+``c >= 0``: iteratively reweighted non-negative least squares (Fisher scoring for the Gamma
+model with identity link; each step is ``scipy.optimize.nnls`` on the rows
+``sqrt(nu_i/2) (a_i - model(tau_i)) / model_i``, weights from the previous model, with step
+halving on the deviance ``D = sum nu_i (a_i/m_i - 1 - ln(a_i/m_i))``). This is the EDF-weighted
+version of the relative-weighted NNLS of ``nmayorov/allan-variance``: a point with a large EDF
+(short tau) counts more than the last, noisy points, and the weights come from the model rather
+than from the noisy data (which would bias the fit low).
+
+Where several noises mix at one tau, the single-noise-type EDF overstates the information of
+the point: the EDF used is ``min(edf, nu_mix)`` with ``1/nu_mix = (sum_k w_k/sqrt(nu_k))^2``
+(``w_k`` the share of term k in the first fit's model, ``nu_k`` the NIST SP 1065 Table 5 EDF of
+that pure noise type; a Cauchy-Schwarz bound on the cross terms), followed by a refit.
+
+Correlated points. Overlapping AVAR estimates at neighbouring tau share most of their data and
+are strongly correlated; a likelihood that multiplies them as if independent is
+over-confident. We use the likelihood as a composite likelihood and correct its curvature with
+the sandwich estimator: with ``G`` the whitened Jacobian and ``C`` a model of the correlation
+matrix of the standardised errors, ``Cov(c) = H^-1 G' C G H^-1`` (``H = G'G``), and per term
+the inflation ``kappa_j = [H^-1 G'CG H^-1]_jj / [H^-1]_jj >= 1``. ``C`` depends on the octave
+distance ``d = |log2(tau_i/tau_j)|`` and the local noise type (the model's local log-log
+slope ``mu``): ``rho = exp(-(d/l)^p)`` with ``(l, p) = (1.33, 1.6)`` for white rate noise
+(mu = -1), ``(1.99, 1.5)`` for flicker (mu = 0), ``(3.29, 1.8)`` for rate random walk
+(mu = +1), interpolated in ``mu``, and ``rho = 0.5`` (d > 0) for quantization (white angle)
+noise. These were measured by Monte Carlo of overlapping AVAR on half-octave grids (400
+records of 2^15 samples per noise type); the coverage test in ``test/test_noise_model.py``
+checks the resulting intervals on independent synthetic records.
+
+Intervals are profile-likelihood intervals of each ``c_j`` (the other four refitted, all
+``>= 0``) at the threshold ``kappa_j chi2_1(level)`` (1.0 for 68.3 %, 3.84 for 95 %) on the
+deviance, mapped to the coefficient by the square root. They are asymmetric where the data
+say so and stay inside ``c >= 0`` (a term at the boundary gets lower bound 0).
+
+Identifiability (which terms the data support): backward elimination from the full model.
+While some term's likelihood-ratio statistic ``(D(c_j=0) - D_min) / kappa_j`` is below
+``chi2_1(0.95) = 3.84`` (``chi2_1(0.99) = 6.63`` for R and Q), one such term is removed (fixed
+at 0) and the model refitted: the rate ramp first, then quantization (they trade off against K
+and N on the few points at the ends of the curve, and are the rarer terms in a static record,
+so they must earn their place more clearly: a spurious Q biases N), otherwise the weakest. The
+terms left are *identifiable*; their intervals are profiles within that model. A term that is
+not identifiable is
+never reported as a silent zero: its ``value`` is its 95 % profile upper bound, ``method`` says
+so, and ``identifiable`` is False.
+
+Cross-checks (classic slope read-offs, IEEE 952 Annex C / MATLAB ``allanvar`` example): on the
+ADEV curve, take the point whose local log-log slope is closest to the term's slope and read
+the line of that slope through it at the term's tau: N at tau = 1 s on the -1/2 line, K at
+tau = 3 s on the +1/2 line, Q at tau = sqrt(3) s on the -1 line, R at tau = sqrt(2) s on the +1
+line; B = min(ADEV) / sqrt(2 ln2/pi) = min / 0.664 (ori-drs/allan_variance_ros omits the
+0.664). A read-off is None when no point has a local slope within 0.25 of the target.
+
+Record-length advice. For each term, the extra record length [s] after which its 68 % interval
+is within +-10 % of the value. The Fisher (sandwich) relative standard deviation of the
+coefficient, ``sd(c_j) / (2 c_j)``, is computed for a record ``s`` times longer (the same tau
+density extended to ``s`` times the longest tau, EDF from the NIST SP 1065 Table 5
+approximations for the locally dominant noise type, the fitted model; a non-identifiable term
+at its 95 % upper bound), scaled by the ratio of the profile half-width to the Fisher value on
+the present record, and solved for 0.1 in ``s``. None when more than 1e4 times the record would
+be needed or the record length is unknown.
+
+Discrete-time values (:func:`discrete_time`): white-noise variance per sample ``N^2 fs``
+(the ``sensor_msgs/Imu`` covariance diagonal), bias random-walk variance per step ``K^2/fs``,
+and a first-order Gauss-Markov bias equivalent to B: a GM process of standard deviation
+``sigma`` and correlation time ``T`` has AVAR ``(2 sigma^2 T/tau)[1 - (T/2tau)(3 - 4e^{-tau/T}
++ e^{-2tau/T})]`` with maximum ADEV ``0.6174 sigma`` (= ``0.4366 q_c sqrt(T)`` for the driving
+density ``q_c = sigma sqrt(2/T)``) at ``tau = 1.893 T``. Matching that peak to the flicker floor
+``sqrt(2 ln2/pi) B = 0.6643 B`` at the tau of the fitted curve's minimum ``tau_b`` gives
+``sigma = 1.0760 B`` and ``T = tau_b / 1.893``.
+
+Example
+-------
+A 20-minute simulated gyro at 100 Hz, fitted and turned into a Kalibr block::
+
+    python -c "
+    from allan_ros.synth import NoiseSpec, generate
+    from allan_ros.allan import oadev
+    from allan_ros.noise_model import fit_result, kalibr_block
+    g = generate(NoiseSpec(white=2e-4, bias_instability=5e-5, random_walk=3e-6), 100.0,
+                 120_000, seed=1)
+    a = generate(NoiseSpec(white=2e-3, bias_instability=4e-4, random_walk=4e-5), 100.0,
+                 120_000, seed=2)
+    gf = fit_result(oadev(g, 100.0, taus=10), sensor='gyro')
+    af = fit_result(oadev(a, 100.0, taus=10), sensor='accel')
+    print(gf[0].terms['white_noise'])
+    print(kalibr_block(gf, af, 100.0))
+    "
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq, nnls
+from scipy.stats import chi2
+
+__all__ = [
+    "TERMS",
+    "UNITS",
+    "KALIBR_COMMENTS",
+    "Term",
+    "AxisFit",
+    "fit_axis",
+    "fit_result",
+    "kalibr_block",
+    "discrete_time",
+    "axis_fit_to_dict",
+    "datasheet_units",
+    "model_avar",
+    "approx_edf",
+    "short_tau_slope",
+    "slope_readoffs",
+    "advice_text",
+]
+
+TERMS = ("quantization", "white_noise", "bias_instability", "random_walk", "rate_ramp")
+_SYMBOL = {"quantization": "Q", "white_noise": "N", "bias_instability": "B",
+           "random_walk": "K", "rate_ramp": "R"}
+_FLOOR = 2.0 * math.log(2.0) / math.pi
+_SLOPE_VAR = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])  # log-log slope of each AVAR term
+
+#: Units of each term per sensor kind; ``data`` is a generic rate ``u`` (e.g. fractional freq.).
+UNITS: dict[str, dict[str, str]] = {
+    "gyro": {"quantization": "rad", "white_noise": "rad/s/sqrt(Hz)",
+             "bias_instability": "rad/s", "random_walk": "rad/s^2/sqrt(Hz)",
+             "rate_ramp": "rad/s^2"},
+    "accel": {"quantization": "m/s", "white_noise": "m/s^2/sqrt(Hz)",
+              "bias_instability": "m/s^2", "random_walk": "m/s^3/sqrt(Hz)",
+              "rate_ramp": "m/s^3"},
+    "data": {"quantization": "u*s", "white_noise": "u/sqrt(Hz)", "bias_instability": "u",
+             "random_walk": "u/s/sqrt(Hz)", "rate_ramp": "u/s"},
+}
+
+#: Comment strings (units and meaning) for the Kalibr ``imu.yaml`` keys.
+KALIBR_COMMENTS: dict[str, str] = {
+    "accelerometer_noise_density": "[m/s^2/sqrt(Hz)] white noise (velocity random walk)",
+    "accelerometer_random_walk": "[m/s^3/sqrt(Hz)] bias random walk",
+    "gyroscope_noise_density": "[rad/s/sqrt(Hz)] white noise (angle random walk)",
+    "gyroscope_random_walk": "[rad/s^2/sqrt(Hz)] bias random walk",
+    "rostopic": "IMU topic",
+    "update_rate": "[Hz] IMU sample rate",
+}
+
+_G0 = 9.80665
+_DEG = 180.0 / math.pi
+_CHI2_68 = float(chi2.ppf(0.6827, 1))
+_CHI2_95 = float(chi2.ppf(0.95, 1))
+_CHI2_99 = float(chi2.ppf(0.99, 1))
+_GM_PEAK_ADEV = 0.6174  # max ADEV / sigma of a first-order Gauss-Markov process
+_GM_PEAK_TAU = 1.893  # tau of that maximum / T
+
+
+@dataclass(frozen=True)
+class Term:
+    """One fitted IEEE 952 coefficient.
+
+    ``value`` is the maximum-likelihood estimate when ``identifiable``, else the 95 % upper
+    bound (``method`` says which). Bounds are profile-likelihood bounds in the same unit.
+    ``estimate`` is always the maximum-likelihood estimate (may be 0 for a term that is not
+    identifiable).
+    """
+
+    name: str
+    value: float
+    lo68: float
+    hi68: float
+    lo95: float
+    hi95: float
+    unit: str
+    identifiable: bool
+    method: str
+    estimate: float = float("nan")
+
+
+@dataclass(frozen=True)
+class AxisFit:
+    """The fit of one axis.
+
+    Attributes
+    ----------
+    terms : dict
+        ``TERMS`` name -> :class:`Term`.
+    readoffs : dict
+        Classic slope read-offs (same names and units as ``terms``), None where the curve has
+        no part with the term's slope.
+    short_tau_slope : float
+        Least-squares log-log slope of ADEV over the first decade of tau (-0.5 for white noise).
+    record_advice : dict
+        Extra record length [s] for +-10 % at 68 % per term (0.0: already there; None: unknown
+        or more than 1e4 times the record).
+    sensor, fs, n_samples, tau_b, deviance, points, kappa
+        Sensor kind, sample rate [Hz], samples, tau [s] of the fitted ADEV minimum, final
+        deviance, number of curve points used, correlation inflation per term.
+    """
+
+    terms: dict[str, Term]
+    readoffs: dict[str, float | None]
+    short_tau_slope: float
+    record_advice: dict[str, float | None]
+    sensor: str = "gyro"
+    fs: float | None = None
+    n_samples: int | None = None
+    tau_b: float | None = None
+    deviance: float = float("nan")
+    points: int = 0
+    kappa: dict[str, float] = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------- basis / model
+
+
+def _basis(tau: np.ndarray) -> np.ndarray:
+    tau = np.asarray(tau, dtype=np.float64)
+    return np.stack([3.0 / tau**2, 1.0 / tau, np.full_like(tau, _FLOOR), tau / 3.0,
+                     tau**2 / 2.0], axis=1)
+
+
+def model_avar(tau: np.ndarray, coeffs: dict[str, float] | Sequence[float]) -> np.ndarray:
+    """IEEE 952 Allan variance at ``tau`` [s] from coefficients (Q, N, B, K, R) in SI.
+
+    ``coeffs`` is a mapping from ``TERMS`` names (missing: 0) or a 5-sequence in TERMS order.
+    """
+    if isinstance(coeffs, dict):
+        v = np.array([float(coeffs.get(t, 0.0) or 0.0) for t in TERMS])
+    else:
+        v = np.asarray(coeffs, dtype=np.float64)
+        if v.shape != (5,):
+            raise ValueError("coeffs must be a mapping or 5 values (Q, N, B, K, R)")
+    return _basis(np.asarray(tau, dtype=np.float64)) @ (v**2)
+
+
+# ----------------------------------------------------------------------------- EDF fallback
+
+
+def _edf_type(mu: int, n: float, m: np.ndarray) -> np.ndarray:
+    """NIST SP 1065 Table 5 overlapping-ADEV EDF approximations (Howe et al.), N phase pts."""
+    m = np.asarray(m, dtype=np.float64)
+    if mu <= -2:  # white PM (quantization)
+        e = (n + 1.0) * (n - 2.0 * m) / (2.0 * (n - m))
+    elif mu == -1:  # white FM
+        e = (3.0 * (n - 1.0) / (2.0 * m) - 2.0 * (n - 2.0) / n) * 4.0 * m**2 / (4.0 * m**2 + 5.0)
+    elif mu == 0:  # flicker FM
+        e = np.where(m <= 1, 2.0 * (n - 2.0) ** 2 / (2.3 * n - 4.9),
+                     5.0 * n**2 / (4.0 * m * (n + 3.0 * m)))
+    else:  # random-walk FM (also used for the ramp)
+        e = ((n - 2.0) / m) * ((n - 1.0) ** 2 - 3.0 * m * (n - 1.0) + 4.0 * m**2) / (n - 3.0) ** 2
+    return np.maximum(e, 1.0)
+
+
+def approx_edf(tau: np.ndarray, fs: float, n_samples: int, mu: np.ndarray) -> np.ndarray:
+    """Approximate EDF of overlapping AVAR points (used when no EDF is given, and for advice).
+
+    Parameters
+    ----------
+    tau : array, seconds. fs : Hz. n_samples : rate samples in the record.
+    mu : array
+        Local log-log slope of the AVAR (-2 quantization ... +1 random walk); the EDF is
+        interpolated in log between the integer noise types of NIST SP 1065 Table 5.
+    """
+    tau = np.asarray(tau, dtype=np.float64)
+    m = np.maximum(np.round(tau * fs), 1.0)
+    n = float(n_samples) + 1.0
+    mu = np.clip(np.broadcast_to(np.asarray(mu, dtype=np.float64), tau.shape), -2.0, 1.0)
+    lo = np.minimum(np.floor(mu), 0.0).astype(int)  # -2, -1 or 0; mu = 1 uses frac = 1
+    frac = mu - lo
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table = np.log(np.stack([_edf_type(k, n, m) for k in (-2, -1, 0, 1)]))  # (4, k)
+    idx = np.arange(tau.size)
+    e0 = table[lo + 2, idx]
+    e1 = table[lo + 3, idx]
+    return np.exp((1.0 - frac) * e0 + frac * e1)
+
+
+def _mixture_edf(tau: np.ndarray, fs: float, n_samples: int, c: np.ndarray) -> np.ndarray:
+    """EDF of a point where several independent noises add (conservative bound).
+
+    With ``w_k`` the share of term k in the model AVAR and ``nu_k`` the EDF of a pure noise of
+    that type (NIST SP 1065 Table 5), ``1/nu = (sum_k w_k / sqrt(nu_k))^2`` (Cauchy-Schwarz
+    bound on the cross terms of the quadratic estimator).
+    """
+    phi = _basis(tau)
+    parts = phi * c[None, :]
+    tot = parts.sum(axis=1)
+    tot = np.where(tot > 0, tot, 1.0)
+    s = np.zeros(tau.size)
+    for j, mu in enumerate((-2.0, -1.0, 0.0, 1.0, 1.0)):
+        if c[j] <= 0:
+            continue
+        nu_j = approx_edf(tau, fs, n_samples, np.full(tau.size, mu))
+        s += (parts[:, j] / tot) / np.sqrt(nu_j)
+    return np.where(s > 0, 1.0 / np.maximum(s, 1e-300) ** 2, np.inf)
+
+
+# ----------------------------------------------------------------------------- correlation
+
+
+def _local_slope(phi: np.ndarray, c: np.ndarray) -> np.ndarray:
+    parts = phi * c[None, :]
+    tot = parts.sum(axis=1)
+    return np.where(tot > 0, (parts @ _SLOPE_VAR) / np.where(tot > 0, tot, 1.0), -1.0)
+
+
+def _corr_matrix(tau: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """Correlation model of overlapping AVAR estimates (see the module docstring)."""
+    lt = np.log2(tau)
+    d = np.abs(lt[:, None] - lt[None, :])
+    mb = 0.5 * (mu[:, None] + mu[None, :])
+    mc = np.clip(mb, -1.0, 1.0)
+    ell = np.exp(np.interp(mc, [-1.0, 0.0, 1.0], np.log([1.33, 1.99, 3.29])))
+    p = np.interp(mc, [-1.0, 0.0, 1.0], [1.6, 1.5, 1.8])
+    rho = np.exp(-((d / ell) ** p))
+    tq = np.clip(-1.0 - mb, 0.0, 1.0)  # weight of white-angle (quantization) behaviour
+    rho_q = np.where(d > 0, 0.5, 1.0)
+    return (1.0 - tq) * rho + tq * rho_q
+
+
+def _kappa(g: np.ndarray, corr: np.ndarray, j: int, active: np.ndarray) -> float:
+    cols = np.union1d(np.flatnonzero(active), [j]).astype(int)
+    gg = g[:, cols]
+    h = gg.T @ gg
+    try:
+        hinv = np.linalg.pinv(h)
+    except np.linalg.LinAlgError:
+        return 1.0
+    v = hinv @ (gg.T @ corr @ gg) @ hinv
+    k = int(np.flatnonzero(cols == j)[0])
+    if not (hinv[k, k] > 0 and np.isfinite(v[k, k])):
+        return 1.0
+    return float(max(1.0, v[k, k] / hinv[k, k]))
+
+
+def _sandwich_sd(g: np.ndarray, corr: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    gg = g[:, cols]
+    hinv = np.linalg.pinv(gg.T @ gg)
+    v = hinv @ (gg.T @ corr @ gg) @ hinv
+    return np.sqrt(np.maximum(np.diag(v), 0.0))
+
+
+# ----------------------------------------------------------------------------- the ML fit
+
+
+def _deviance(a: np.ndarray, nu: np.ndarray, m: np.ndarray) -> float:
+    if np.any(m <= 0):
+        return math.inf
+    r = a / m
+    return float(np.sum(nu * (r - 1.0 - np.log(r))))
+
+
+class _Fitter:
+    """Constrained chi-square ML fit of c >= 0 with some coefficients optionally fixed."""
+
+    def __init__(self, tau: np.ndarray, a: np.ndarray, nu: np.ndarray) -> None:
+        self.a, self.nu = a, nu
+        self.phi = _basis(tau)
+        self.sw = np.sqrt(nu / 2.0)
+
+    def fit(self, fixed: dict[int, float] | None = None, start: np.ndarray | None = None,
+            free: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        fixed = fixed or {}
+        free_idx = [j for j in range(5) if j not in fixed and (free is None or free[j])]
+        c = np.zeros(5)
+        fixed_mask = np.zeros(5, dtype=bool)
+        for j, v in fixed.items():
+            c[j] = v
+            fixed_mask[j] = True
+        offset = self.phi @ c
+        if start is not None and np.all(self.phi @ np.where(fixed_mask, c, start) > 0):
+            c[free_idx] = start[free_idx]
+            w_model = self.phi @ c
+            best_d = _deviance(self.a, self.nu, w_model)
+        else:
+            w_model = self.a.copy()
+            best_d = math.inf
+        best = c.copy()
+        if not free_idx:
+            return c, _deviance(self.a, self.nu, offset)
+        phif = self.phi[:, free_idx]
+        for _ in range(60):
+            wt = self.sw / w_model
+            amat = phif * wt[:, None]
+            scale = np.linalg.norm(amat, axis=0)
+            scale[scale == 0] = 1.0
+            y, _ = nnls(amat / scale, (self.a - offset) * wt, maxiter=50 * len(free_idx))
+            cand = c.copy()
+            cand[free_idx] = y / scale
+            d_new = _deviance(self.a, self.nu, self.phi @ cand)
+            step = 1.0
+            while d_new > best_d and step > 1e-3 and np.isfinite(best_d):
+                step *= 0.5
+                mix = best + step * (cand - best)
+                d_new = _deviance(self.a, self.nu, self.phi @ mix)
+                if d_new <= best_d:
+                    cand = mix
+            if d_new > best_d:
+                break
+            conv = best_d - d_new < 1e-9 * max(1.0, abs(d_new))
+            best, best_d = cand, d_new
+            w_model = np.maximum(self.phi @ best, 1e-300)
+            if conv:
+                break
+        return best, best_d
+
+    def profile(self, j: int, v: float, c_hat: np.ndarray, free: np.ndarray) -> float:
+        start = c_hat.copy()
+        start[j] = v
+        _, d = self.fit({j: v}, start=start, free=free)
+        return d
+
+
+def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
+                    thresholds: Sequence[float],
+                    free: np.ndarray) -> list[tuple[float, float]]:
+    """Profile-likelihood (lo, hi) of c_j for each deviance threshold (``free``: the other
+    coefficients refitted; the rest stay 0)."""
+    phi_j = fitter.phi[:, j]
+    v_scale = float(np.min(fitter.a / phi_j))  # term alone reaching the data at one point
+
+    def excess(v: float) -> float:
+        return fitter.profile(j, v, c_hat, free) - d_min
+
+    d0 = excess(0.0) if c_hat[j] > 0 else 0.0
+    out = []
+    for thr in thresholds:
+        # lower bound
+        if c_hat[j] <= 0 or d0 <= thr:
+            lo = 0.0
+        else:
+            try:
+                lo = brentq(lambda v, t=thr: excess(v) - t, 0.0, c_hat[j], xtol=1e-12 * c_hat[j],
+                            rtol=1e-6, maxiter=60)
+            except ValueError:
+                lo = 0.0
+        # upper bound: geometric search then Brent in log v
+        v_lo = max(c_hat[j], v_scale * 1e-10)
+        v_hi = v_lo
+        e_hi = excess(v_hi) if v_hi != c_hat[j] else 0.0
+        tries = 0
+        while e_hi <= thr and tries < 40:
+            v_lo = v_hi
+            v_hi *= 10.0 if v_hi < v_scale else 3.0
+            e_hi = excess(v_hi)
+            tries += 1
+        if e_hi <= thr:
+            hi = v_hi
+        elif v_lo >= v_hi:
+            hi = v_hi
+        else:
+            try:
+                lv = brentq(lambda u, t=thr: excess(math.exp(u)) - t, math.log(v_lo),
+                            math.log(v_hi), xtol=1e-6, maxiter=60)
+                hi = math.exp(lv)
+            except ValueError:
+                hi = v_hi
+        out.append((lo, hi))
+    return out
+
+
+# ----------------------------------------------------------------------------- read-offs
+
+
+def short_tau_slope(tau: np.ndarray, avar: np.ndarray, decades: float = 1.0) -> float:
+    """Least-squares slope of log ADEV vs log tau over the first ``decades`` of the curve.
+
+    White rate noise gives -0.5 (the paper's Table II). NaN when fewer than 2 points.
+    """
+    tau = np.asarray(tau, dtype=np.float64)
+    avar = np.asarray(avar, dtype=np.float64)
+    ok = np.isfinite(avar) & (avar > 0) & (tau > 0)
+    tau, avar = tau[ok], avar[ok]
+    if tau.size < 2:
+        return float("nan")
+    sel = tau <= tau[0] * 10.0**decades
+    if np.count_nonzero(sel) < 3:
+        sel = np.arange(tau.size) < min(3, tau.size)
+    x = np.log10(tau[sel])
+    y = 0.5 * np.log10(avar[sel])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def slope_readoffs(tau: np.ndarray, avar: np.ndarray) -> dict[str, float | None]:
+    """Classic slope read-offs on the ADEV curve (IEEE 952 Annex C; see module docstring)."""
+    tau = np.asarray(tau, dtype=np.float64)
+    avar = np.asarray(avar, dtype=np.float64)
+    ok = np.isfinite(avar) & (avar > 0) & (tau > 0)
+    tau, adev = tau[ok], np.sqrt(avar[ok])
+    out: dict[str, float | None] = dict.fromkeys(TERMS)
+    if tau.size < 3:
+        if tau.size:
+            out["bias_instability"] = float(np.min(adev) / math.sqrt(_FLOOR))
+        return out
+    lt, la = np.log10(tau), np.log10(adev)
+    slope = np.gradient(la, lt)
+    # slope, tau of the read-off, value of the term from the line's value there
+    spec = {"quantization": (-1.0, math.sqrt(3.0), 1.0),
+            "white_noise": (-0.5, 1.0, 1.0),
+            "random_walk": (0.5, 3.0, 1.0),
+            "rate_ramp": (1.0, math.sqrt(2.0), 1.0)}
+    for name, (s, t0, _) in spec.items():
+        i = int(np.argmin(np.abs(slope - s)))
+        if abs(slope[i] - s) > 0.25:
+            continue
+        out[name] = float(adev[i] * (t0 / tau[i]) ** s)
+    out["bias_instability"] = float(np.min(adev) / math.sqrt(_FLOOR))
+    return out
+
+
+# ----------------------------------------------------------------------------- the axis fit
+
+
+def _check_sensor(sensor: str) -> str:
+    if sensor not in UNITS:
+        raise ValueError(f"sensor must be one of {sorted(UNITS)}, got {sensor!r}")
+    return sensor
+
+
+def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
+             n_samples: int | None = None, fs: float | None = None) -> AxisFit:
+    """Fit the five IEEE 952 terms to one Allan-variance curve.
+
+    Parameters
+    ----------
+    tau : array_like, shape (k,)
+        Averaging times [s].
+    avar : array_like, shape (k,)
+        Allan variance [(rad/s)^2 or (m/s^2)^2]; non-finite or non-positive points are dropped.
+    edf : array_like, shape (k,), or None
+        Equivalent degrees of freedom of each point. None: NIST SP 1065 Table 5 approximations
+        from ``n_samples`` and ``fs`` for the locally dominant noise type (needs both).
+    sensor : {'gyro', 'accel', 'data'}
+        Selects the units in the output.
+    n_samples : int, optional
+        Rate samples in the record (record length ``n_samples/fs`` for the advice).
+    fs : float, optional
+        Sample rate [Hz] (default ``1/tau[0]``).
+
+    Returns
+    -------
+    AxisFit
+    """
+    sensor = _check_sensor(sensor)
+    tau = np.asarray(tau, dtype=np.float64).reshape(-1)
+    avar = np.asarray(avar, dtype=np.float64).reshape(-1)
+    if tau.shape != avar.shape:
+        raise ValueError(f"tau {tau.shape} and avar {avar.shape} differ in shape")
+    if edf is not None:
+        edf = np.asarray(edf, dtype=np.float64).reshape(-1)
+        if edf.shape != tau.shape:
+            raise ValueError(f"edf {edf.shape} and tau {tau.shape} differ in shape")
+    if fs is not None and not (math.isfinite(float(fs)) and float(fs) > 0):
+        raise ValueError(f"fs must be a positive finite number of Hz, got {fs!r}")
+    if n_samples is not None and int(n_samples) < 2:
+        raise ValueError(f"n_samples must be >= 2, got {n_samples!r}")
+    ok = np.isfinite(tau) & (tau > 0) & np.isfinite(avar) & (avar > 0)
+    if edf is not None:
+        ok &= np.isfinite(edf) & (edf > 0)
+    order = np.argsort(tau[ok])
+    t, a = tau[ok][order], avar[ok][order]
+    if fs is None and t.size:
+        fs = 1.0 / float(t[0])
+    units = UNITS[sensor]
+    slope0 = short_tau_slope(t, a)
+    readoffs = slope_readoffs(t, a)
+    if t.size < 2:
+        nan = float("nan")
+        terms = {n: Term(n, nan, nan, nan, nan, nan, units[n], False, "no usable curve points")
+                 for n in TERMS}
+        return AxisFit(terms, readoffs, slope0, dict.fromkeys(TERMS), sensor=sensor,
+                       fs=fs, n_samples=n_samples, points=int(t.size))
+    if edf is None:
+        if n_samples is None or fs is None:
+            raise ValueError("edf is None: give n_samples and fs for the EDF approximation")
+        nu = approx_edf(t, fs, int(n_samples), np.full(t.size, -1.0))
+    else:
+        nu = edf[ok][order]
+    fitter = _Fitter(t, a, nu)
+    c_hat, d_min = fitter.fit()
+    if n_samples is not None and fs is not None:
+        # points where several noises mix have a lower EDF than the single-type value
+        nu_mix = _mixture_edf(t, fs, int(n_samples), c_hat)
+        nu = nu_mix if edf is None else np.minimum(nu, nu_mix)
+        fitter = _Fitter(t, a, nu)
+        c_hat, d_min = fitter.fit(start=c_hat)
+    # backward elimination: drop the least supported term while the data do not reject its
+    # absence at 95 % (likelihood ratio / kappa < chi2_1(0.95)); never drop the last term
+    active = np.ones(5, dtype=bool)
+    while np.count_nonzero(active) > 1:
+        model = fitter.phi @ c_hat
+        mu = _local_slope(fitter.phi, c_hat)
+        corr = _corr_matrix(t, mu)
+        g = fitter.phi * (fitter.sw / model)[:, None]
+        scores = {}
+        for j in np.flatnonzero(active):
+            if c_hat[j] <= 0:
+                scores[int(j)] = 0.0
+                continue
+            sub = active.copy()
+            sub[j] = False
+            start = c_hat.copy()
+            start[j] = 0.0
+            _, d_j = fitter.fit({int(j): 0.0}, start=start, free=sub)
+            scores[int(j)] = (d_j - d_min) / _kappa(g, corr, int(j), active)
+        weak = [k for k in scores if scores[k] < (_CHI2_99 if k in (0, 4) else _CHI2_95)]
+        if not weak:
+            break
+        # R and Q trade off against K and N on the few end points: drop them first
+        preferred = [k for k in (4, 0) if k in weak]
+        worst = preferred[0] if preferred else min(weak, key=lambda k: scores[k])
+        active[worst] = False
+        start = c_hat.copy()
+        start[worst] = 0.0
+        c_hat, d_min = fitter.fit({worst: 0.0}, start=start, free=active)
+    model = fitter.phi @ c_hat
+    mu = _local_slope(fitter.phi, c_hat)
+    corr = _corr_matrix(t, mu)
+    g = fitter.phi * (fitter.sw / model)[:, None]
+    terms: dict[str, Term] = {}
+    kappas: dict[str, float] = {}
+    for j, name in enumerate(TERMS):
+        kap = _kappa(g, corr, j, active)
+        kappas[name] = kap
+        free = active.copy()
+        free[j] = False
+        (lo68, hi68), (lo95, hi95) = _profile_bounds(
+            fitter, j, c_hat, d_min, (kap * _CHI2_68, kap * _CHI2_95), free)
+        ident = bool(active[j]) and lo95 > 0.0
+        if ident:
+            value = math.sqrt(c_hat[j])
+            method = ("chi-square ML fit (EDF-weighted NNLS); profile-likelihood bounds with "
+                      f"correlation inflation {kap:.2f}")
+        else:
+            value = math.sqrt(hi95)
+            method = ("not identifiable: value is the 95 % profile-likelihood upper bound "
+                      f"(correlation inflation {kap:.2f})")
+        terms[name] = Term(name, value, math.sqrt(lo68), math.sqrt(hi68), math.sqrt(lo95),
+                           math.sqrt(hi95), units[name], bool(ident), method,
+                           math.sqrt(c_hat[j]))
+    tau_b = _tau_of_min(t, c_hat)
+    advice = _record_advice(t, fitter, c_hat, terms, corr, fs, n_samples)
+    return AxisFit(terms, readoffs, slope0, advice, sensor=sensor, fs=float(fs),
+                   n_samples=None if n_samples is None else int(n_samples), tau_b=tau_b,
+                   deviance=float(d_min), points=int(t.size), kappa=kappas)
+
+
+def _tau_of_min(t: np.ndarray, c: np.ndarray) -> float:
+    grid = np.geomspace(t[0], t[-1], 400)
+    return float(grid[int(np.argmin(_basis(grid) @ c))])
+
+
+def _record_advice(t: np.ndarray, fitter: _Fitter, c_hat: np.ndarray, terms: dict[str, Term],
+                   corr: np.ndarray, fs: float | None,
+                   n_samples: int | None) -> dict[str, float | None]:
+    out: dict[str, float | None] = dict.fromkeys(TERMS)
+    if n_samples is None or fs is None or t.size < 3:
+        return out
+    n0 = int(n_samples)
+    duration = n0 / fs
+    per_ln = (t.size - 1) / max(math.log(t[-1] / t[0]), 1e-12)
+    for j, name in enumerate(TERMS):
+        term = terms[name]
+        c = c_hat.copy()
+        c[j] = term.value**2 if term.identifiable else term.hi95**2
+        if not c[j] > 0:
+            continue
+        cols = np.flatnonzero(c > 0)
+        k = int(np.flatnonzero(cols == j)[0])
+
+        def rel_sd(s: float, c: np.ndarray = c, cols: np.ndarray = cols, k: int = k) -> float:
+            npts = max(3, int(round(per_ln * math.log(t[-1] * s / t[0]))) + 1)
+            tt = np.geomspace(t[0], t[-1] * s, npts)
+            phi = _basis(tt)
+            mod = phi @ c
+            mu = _local_slope(phi, c)
+            nu = approx_edf(tt, fs, int(n0 * s), mu)
+            g = phi * (np.sqrt(nu / 2.0) / mod)[:, None]
+            sd = _sandwich_sd(g, _corr_matrix(tt, mu), cols)[k]
+            return float(sd / (2.0 * c[cols[k]]))
+
+        try:
+            r1 = rel_sd(1.0)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+            continue
+        if term.identifiable and term.value > 0:
+            half = 0.5 * (term.hi68 - term.lo68) / term.value
+            factor = half / r1 if r1 > 0 else 1.0
+        else:
+            factor = 1.0
+
+        def f(ls: float, factor: float = factor, rel_sd: Any = rel_sd) -> float:
+            return factor * rel_sd(math.exp(ls)) - 0.1
+
+        if f(0.0) <= 0:
+            out[name] = 0.0
+            continue
+        ls_max = math.log(1e4)
+        if f(ls_max) > 0:
+            continue
+        ls = brentq(f, 0.0, ls_max, xtol=1e-3)
+        out[name] = float((math.exp(ls) - 1.0) * duration)
+    return out
+
+
+def _n_samples_of(result: Any) -> int | None:
+    try:
+        n = np.asarray(result.n, dtype=np.int64)
+        m = np.asarray(result.m, dtype=np.int64)
+        if n.size == 0:
+            return None
+        return int(np.max(n + 2 * m) - 1)
+    except (AttributeError, TypeError, ValueError):
+        return None
+
+
+def fit_result(result: Any, *, sensor: str = "gyro") -> list[AxisFit]:
+    """Fit every column of an :class:`allan_ros.allan.AllanResult` (one AxisFit per column).
+
+    The result must be an Allan variance (``kind`` 'adev' or 'oadev'); ``n_samples`` is
+    recovered from the term counts (``n + 2m - 1``).
+    """
+    _check_sensor(sensor)
+    kind = getattr(result, "kind", "oadev")
+    if kind not in ("adev", "oadev"):
+        raise ValueError(f"the IEEE 952 model fits an Allan variance, not {kind!r}")
+    var = np.asarray(result.dev, dtype=np.float64) ** 2
+    edf = np.asarray(result.edf, dtype=np.float64)
+    if var.ndim == 1:
+        var, edf = var[:, None], edf[:, None]
+    ns = _n_samples_of(result)
+    return [fit_axis(result.tau, var[:, i], edf[:, i], sensor=sensor, n_samples=ns,
+                     fs=float(result.fs)) for i in range(var.shape[1])]
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def _kalibr_value(fits: Sequence[AxisFit], name: str, mode: str) -> tuple[float, list[int]]:
+    vals, flagged = [], []
+    for i, f in enumerate(fits):
+        term = f.terms[name]
+        v = term.value if term.identifiable else term.hi95
+        if not term.identifiable:
+            flagged.append(i)
+        vals.append(v)
+    arr = np.asarray(vals, dtype=np.float64)
+    arr = arr[np.isfinite(arr) & (arr > 0)]
+    if arr.size == 0:
+        raise ValueError(f"no axis gives a finite, positive {name}: cannot write a Kalibr block")
+    return (float(np.max(arr)) if mode == "max" else float(np.mean(arr))), flagged
+
+
+def kalibr_block(gyro_fits: Sequence[AxisFit], accel_fits: Sequence[AxisFit], fs: float, *,
+                 rostopic: str = "/imu/data_raw", mode: str = "max") -> dict[str, Any]:
+    """Kalibr ``imu.yaml`` values (continuous-time densities, SI).
+
+    Parameters
+    ----------
+    gyro_fits, accel_fits : sequence of AxisFit
+        One per axis.
+    fs : float
+        IMU rate [Hz] (``update_rate``).
+    rostopic : str
+    mode : {'max', 'mean'}
+        Worst axis (default) or mean over axes.
+
+    Returns
+    -------
+    dict
+        ``accelerometer_noise_density`` [m/s^2/sqrt(Hz)], ``accelerometer_random_walk``
+        [m/s^3/sqrt(Hz)], ``gyroscope_noise_density`` [rad/s/sqrt(Hz)],
+        ``gyroscope_random_walk`` [rad/s^2/sqrt(Hz)], ``rostopic``, ``update_rate`` [Hz], and
+        ``notes``: a list of strings for the writer's comments (e.g. a random walk that is
+        only an upper bound). Comment strings per key: :data:`KALIBR_COMMENTS`. Values are
+        always > 0 (a term that is not identifiable contributes its 95 % upper bound);
+        ``ValueError`` when no axis gives a finite positive value.
+    """
+    if mode not in ("max", "mean"):
+        raise ValueError(f"mode must be 'max' or 'mean', got {mode!r}")
+    if not (math.isfinite(float(fs)) and float(fs) > 0):
+        raise ValueError(f"fs must be a positive finite number of Hz, got {fs!r}")
+    if not gyro_fits or not accel_fits:
+        raise ValueError("kalibr_block needs at least one gyro and one accel AxisFit")
+    out: dict[str, Any] = {}
+    notes: list[str] = []
+    axes = "xyz"
+    for key, fits, name in (
+        ("accelerometer_noise_density", accel_fits, "white_noise"),
+        ("accelerometer_random_walk", accel_fits, "random_walk"),
+        ("gyroscope_noise_density", gyro_fits, "white_noise"),
+        ("gyroscope_random_walk", gyro_fits, "random_walk"),
+    ):
+        v, flagged = _kalibr_value(fits, name, mode)
+        out[key] = v
+        if flagged:
+            ax = ", ".join(axes[i] if i < 3 else f"c{i}" for i in flagged)
+            adv = [fits[i].record_advice.get(name) for i in flagged]
+            more = [a for a in adv if a is not None]
+            tail = (f"; about {_hours(max(more))} more record for +-10 % at 68 %" if more
+                    else "")
+            notes.append(f"{key} uses the 95 % upper bound on axis {ax}: the record does not "
+                         f"identify the {name.replace('_', ' ')}{tail}")
+    out["rostopic"] = str(rostopic)
+    out["update_rate"] = float(fs)
+    out["notes"] = notes
+    return out
+
+
+def _hours(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def discrete_time(fit: AxisFit, fs: float) -> dict[str, Any]:
+    """Discrete-time noise values for a filter running at the sensor rate ``fs`` [Hz].
+
+    Returns a JSON-able dict: ``white_noise_variance_per_sample`` = N^2 fs [(rad/s)^2]
+    (``sensor_msgs/Imu`` covariance diagonal), ``white_noise_sigma_per_sample`` = N sqrt(fs),
+    ``bias_random_walk_variance_per_step`` = K^2/fs [(rad/s)^2], and the first-order
+    Gauss-Markov bias equivalent to B (``gauss_markov_sigma`` = B 0.6643/0.6174,
+    ``gauss_markov_tau_s`` = tau_b/1.893, ``gauss_markov_phi`` = exp(-1/(fs T)),
+    ``gauss_markov_variance_per_step`` = sigma^2 (1 - phi^2)); see the module docstring.
+    Each value's ``*_identifiable`` flag tells whether it rests on an upper bound.
+    """
+    if not (math.isfinite(float(fs)) and float(fs) > 0):
+        raise ValueError(f"fs must be a positive finite number of Hz, got {fs!r}")
+    fs = float(fs)
+    n = fit.terms["white_noise"]
+    k = fit.terms["random_walk"]
+    b = fit.terms["bias_instability"]
+    out: dict[str, Any] = {"fs_hz": fs}
+    out["white_noise_variance_per_sample"] = _finite(n.value**2 * fs)
+    out["white_noise_sigma_per_sample"] = _finite(n.value * math.sqrt(fs))
+    out["white_noise_identifiable"] = n.identifiable
+    out["bias_random_walk_variance_per_step"] = _finite(k.value**2 / fs)
+    out["bias_random_walk_identifiable"] = k.identifiable
+    sigma = b.value * math.sqrt(_FLOOR) / _GM_PEAK_ADEV
+    tau_b = fit.tau_b if fit.tau_b is not None else float("nan")
+    t_gm = tau_b / _GM_PEAK_TAU
+    out["gauss_markov_sigma"] = _finite(sigma)
+    out["gauss_markov_tau_s"] = _finite(t_gm)
+    if math.isfinite(t_gm) and t_gm > 0:
+        phi = math.exp(-1.0 / (fs * t_gm))
+        out["gauss_markov_phi"] = phi
+        out["gauss_markov_variance_per_step"] = _finite(sigma**2 * (1.0 - phi**2))
+        out["gauss_markov_driving_density"] = _finite(sigma * math.sqrt(2.0 / t_gm))
+    else:
+        out["gauss_markov_phi"] = None
+        out["gauss_markov_variance_per_step"] = None
+        out["gauss_markov_driving_density"] = None
+    out["gauss_markov_identifiable"] = b.identifiable
+    out["formulas"] = ("white: N^2 fs; bias random walk: K^2/fs; Gauss-Markov: sigma = "
+                       "0.6643 B / 0.6174, T = tau_min / 1.893, phi = exp(-1/(fs T))")
+    return out
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if v is not None and math.isfinite(v) else None
+
+
+def datasheet_units(fit: AxisFit, sensor: str | None = None) -> dict[str, dict[str, Any]]:
+    """The fitted values in datasheet units.
+
+    Gyro: N in deg/sqrt(h) and deg/s/sqrt(Hz), B in deg/h, K in (deg/h)/sqrt(h), Q in deg,
+    R in deg/h^2. Accel: N in ug/sqrt(Hz) and m/s/sqrt(h), B in ug, K in ug/sqrt(s) and
+    (m/s^2)/sqrt(h), Q in m/s, R in ug/s (g = 9.80665 m/s^2). ``data``: empty.
+    """
+    sensor = _check_sensor(sensor or fit.sensor)
+    v = {n: fit.terms[n].value for n in TERMS}
+    if sensor == "gyro":
+        conv = {
+            "white_noise": [("deg/sqrt(h)", _DEG * 60.0), ("deg/s/sqrt(Hz)", _DEG)],
+            "bias_instability": [("deg/h", _DEG * 3600.0)],
+            "random_walk": [("deg/h/sqrt(h)", _DEG * 3600.0**1.5)],
+            "quantization": [("deg", _DEG)],
+            "rate_ramp": [("deg/h^2", _DEG * 3600.0**2)],
+        }
+    elif sensor == "accel":
+        conv = {
+            "white_noise": [("ug/sqrt(Hz)", 1e6 / _G0), ("m/s/sqrt(h)", 60.0)],
+            "bias_instability": [("ug", 1e6 / _G0)],
+            "random_walk": [("ug/sqrt(s)", 1e6 / _G0), ("m/s^2/sqrt(h)", 60.0)],
+            "quantization": [("m/s", 1.0)],
+            "rate_ramp": [("ug/s", 1e6 / _G0)],
+        }
+    else:
+        return {}
+    out: dict[str, dict[str, Any]] = {}
+    for name, lst in conv.items():
+        ident = fit.terms[name].identifiable
+        out[name] = {u: _finite(v[name] * f) for u, f in lst}
+        out[name]["identifiable"] = ident
+    return out
+
+
+def advice_text(fit: AxisFit) -> list[str]:
+    """Human-readable record-length advice, e.g. ``'record 2.3 h more for K'``."""
+    lines = []
+    for name in TERMS:
+        s = fit.record_advice.get(name)
+        sym = _SYMBOL[name]
+        if s is None:
+            lines.append(f"{sym}: +-10 % at 68 % is out of reach of a longer record of this "
+                         "kind (or the record length is unknown)")
+        elif s == 0.0:
+            lines.append(f"{sym}: already within +-10 % at 68 %")
+        else:
+            lines.append(f"record {_hours(s)} more for {sym}")
+    return lines
+
+
+def axis_fit_to_dict(fit: AxisFit, sensor: str | None = None) -> dict[str, Any]:
+    """A JSON-able dict of one axis fit (NaN becomes None).
+
+    Keys: ``terms`` (name -> value, lo68, hi68, lo95, hi95, unit, identifiable, method),
+    ``readoffs``, ``readoff_method``, ``short_tau_slope``, ``record_advice`` (extra seconds),
+    ``record_advice_text``, ``datasheet_units``, ``model``, ``fit`` (deviance, points,
+    tau_b_s, correlation inflation per term).
+    """
+    sensor = _check_sensor(sensor or fit.sensor)
+    units = UNITS[sensor]
+    terms = {}
+    for name in TERMS:
+        t = fit.terms[name]
+        terms[name] = {"value": _finite(t.value), "lo68": _finite(t.lo68),
+                       "hi68": _finite(t.hi68), "lo95": _finite(t.lo95),
+                       "hi95": _finite(t.hi95), "unit": units[name],
+                       "identifiable": bool(t.identifiable), "method": t.method}
+    return {
+        "model": "AVAR = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2 "
+                 "(IEEE Std 952)",
+        "terms": terms,
+        "readoffs": {n: (None if v is None else _finite(v)) for n, v in fit.readoffs.items()},
+        "readoff_method": "slope lines on ADEV: N at 1 s (-1/2), K at 3 s (+1/2), Q at sqrt(3) "
+                          "s (-1), R at sqrt(2) s (+1), B = min ADEV / 0.664",
+        "short_tau_slope": _finite(fit.short_tau_slope),
+        "record_advice": {n: (None if v is None else _finite(v))
+                          for n, v in fit.record_advice.items()},
+        "record_advice_text": advice_text(fit),
+        "datasheet_units": datasheet_units(fit, sensor),
+        "fit": {"deviance": _finite(fit.deviance), "points": fit.points,
+                "tau_b_s": None if fit.tau_b is None else _finite(fit.tau_b),
+                "correlation_inflation": {n: _finite(v) for n, v in fit.kappa.items()}},
+    }

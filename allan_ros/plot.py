@@ -1,0 +1,106 @@
+"""``allan.png``: the Allan deviation plot of a report (matplotlib is an optional extra).
+
+Log-log, one panel per sensor, each axis with its confidence band, the fitted IEEE 952 model
+and each identified term's asymptote (dashed), and the classic read-off points marked.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+MISSING_MATPLOTLIB = (
+    "allan.png not written: matplotlib is not installed "
+    "(pip install 'allan_ros[plot]' or pip install matplotlib)"
+)
+
+_COLORS = {"x": "tab:red", "y": "tab:green", "z": "tab:blue"}
+# AVAR(tau) of each IEEE 952 term for coefficient c: term -> f(c, tau)
+_TERM_AVAR = {
+    "quantization": lambda c, t: 3.0 * c**2 / t**2,
+    "white_noise": lambda c, t: c**2 / t,
+    "bias_instability": lambda c, t: (2.0 * math.log(2.0) / math.pi) * c**2 * np.ones_like(t),
+    "random_walk": lambda c, t: c**2 * t / 3.0,
+    "rate_ramp": lambda c, t: c**2 * t**2 / 2.0,
+}
+_READOFF_TAU = {"white_noise": 1.0, "random_walk": 3.0, "quantization": math.sqrt(3.0),
+                "rate_ramp": math.sqrt(2.0)}
+
+
+def have_matplotlib() -> bool:
+    """True when matplotlib can be imported."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def model_avar(terms: Mapping[str, Any], tau: np.ndarray) -> np.ndarray:
+    """The fitted model's Allan variance at ``tau`` [s] from a report's ``terms`` block."""
+    total = np.zeros_like(tau, dtype=float)
+    for name, f in _TERM_AVAR.items():
+        term = terms.get(name) or {}
+        value = term.get("value")
+        if value and term.get("identifiable", False):
+            total += f(float(value), tau)
+    return total
+
+
+def render_png(report: Mapping[str, Any], *, dpi: int = 110) -> bytes | None:
+    """The plot as PNG bytes, or None when matplotlib is missing."""
+    if not have_matplotlib():
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    sensors = report.get("sensors", {})
+    fig = Figure(figsize=(7.0 * max(1, len(sensors)), 5.2), dpi=dpi, layout="constrained")
+    axes = fig.subplots(1, max(1, len(sensors)), squeeze=False)[0]
+    for ax, (sensor, block) in zip(axes, sensors.items()):
+        unit = block.get("unit", "")
+        for axis_name, axd in block.get("axes", {}).items():
+            c = axd["curve"]
+            tau = np.asarray(c["tau"], float)
+            dev = np.asarray([np.nan if v is None else v for v in c["dev"]], float)
+            lo = np.asarray([np.nan if v is None else v for v in c["lo"]], float)
+            hi = np.asarray([np.nan if v is None else v for v in c["hi"]], float)
+            color = _COLORS.get(axis_name)
+            ax.loglog(tau, dev, "-", color=color, lw=1.4, label=f"{axis_name}")
+            ax.fill_between(tau, lo, hi, color=color, alpha=0.18, lw=0)
+            terms = axd.get("terms", {})
+            if len(tau):
+                tt = np.geomspace(tau[0], tau[-1], 200)
+                model = model_avar(terms, tt)
+                if np.any(model > 0):
+                    ax.loglog(tt, np.sqrt(model), ":", color=color, lw=1.2)
+                for name, f in _TERM_AVAR.items():
+                    term = terms.get(name) or {}
+                    if term.get("value") and term.get("identifiable", False):
+                        ax.loglog(tt, np.sqrt(f(float(term["value"]), tt)), "--", color=color,
+                                  lw=0.7, alpha=0.6)
+            for name, value in (axd.get("readoffs") or {}).items():
+                t0 = _READOFF_TAU.get(name)
+                if value and t0 and len(tau) and tau[0] <= t0 <= tau[-1]:
+                    y = math.sqrt(float(_TERM_AVAR[name](float(value), np.array([t0]))[0]))
+                    ax.plot([t0], [y], "o", mfc="none", color=color, ms=6)
+        ax.set_xlabel("averaging time tau [s]")
+        ax.set_ylabel(f"Allan deviation [{unit}]")
+        ax.set_title(f"{sensor}: overlapping ADEV, {_conf(report)} bands; model dotted, "
+                     "terms dashed", fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def _conf(report: Mapping[str, Any]) -> str:
+    conf = (report.get("analysis") or {}).get("confidence", 0.683)
+    return f"{100 * float(conf):.1f} %"

@@ -1,0 +1,222 @@
+"""The analysis report (schema 1) and its writers: ``imu.yaml``, ``report.json``, ``allan.csv``.
+
+Every file is written atomically: the text goes to a temporary file in the same directory, is
+flushed and fsync'ed, then renamed over the target (``os.replace`` is atomic on POSIX), so a
+crash or a kill mid-save leaves either the old file or the new one, never half a file.
+
+Output names never come from the input: topic names and frame ids are reduced to a safe slug
+(:func:`safe_name`) and every path is checked to stay inside the output directory
+(:func:`safe_join`).
+
+Report schema 1 (``report.json``; scripts rely on it, new keys may be added, none removed)::
+
+    schema: 1
+    generator: "allan_ros <version>"
+    sample_rate_hz: float            # rate the analysis used [Hz]
+    duration_s: float                # span of the accepted samples [s]
+    input: {...}                     # file, topic, storage, message_count, timing, lost, ...
+    analysis: {...}                  # confidence, taus, static windows, samples used, ...
+    kalibr: {accelerometer_noise_density, accelerometer_random_walk, gyroscope_noise_density,
+             gyroscope_random_walk, update_rate, rostopic}   # same values as imu.yaml
+    sensors:
+      gyro | accel | data:
+        unit: "rad/s" | "m/s^2" | ...
+        axes:
+          x | y | z | c0 ...:
+            curve: {tau, dev, lo, hi, n, edf}          # lists; lo/hi = confidence bounds
+            terms: {quantization, white_noise, bias_instability, random_walk, rate_ramp:
+                    {value, lo68, hi68, lo95, hi95, unit, identifiable, method}}
+            readoffs, short_tau_slope, record_advice, datasheet_units, discrete_time
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+import re
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def safe_name(text: str, default: str = "imu") -> str:
+    """Reduce an input-derived string (topic, frame id, file stem) to a safe file-name slug.
+
+    ``/robot1/imu/data_raw`` becomes ``robot1_imu_data_raw``; ``..`` and separators cannot
+    survive, so the result never names a parent directory or an absolute path.
+    """
+    slug = _SAFE.sub("_", text).strip("._-")
+    slug = re.sub(r"\.{2,}", ".", slug)
+    return slug[:120] or default
+
+
+def safe_join(directory: str | os.PathLike[str], name: str) -> Path:
+    """``directory / name``, refusing anything that would land outside ``directory``."""
+    base = Path(directory).resolve()
+    target = (base / name).resolve()
+    if target != base and base not in target.parents:
+        raise ValueError(f"refusing to write outside {base}: {name!r}")
+    return target
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (temporary file, fsync, rename)."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    with contextlib.suppress(OSError):  # make the rename itself durable
+        dfd = os.open(target.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    return target
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Binary twin of :func:`atomic_write_text` (used for the PNG plot)."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return target
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert numpy types and non-finite floats into strict JSON values (NaN/inf -> null)."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        value = float(obj)
+        return value if math.isfinite(value) else None
+    return obj
+
+
+def report_json(report: Mapping[str, Any]) -> str:
+    """The report as strict JSON text (``allow_nan=False``: NaN would break other parsers)."""
+    return json.dumps(to_jsonable(report), indent=2, allow_nan=False) + "\n"
+
+
+_KALIBR_COMMENTS = {
+    "accelerometer_noise_density": "[m/s^2/sqrt(Hz)] white noise (velocity random walk)",
+    "accelerometer_random_walk": "[m/s^3/sqrt(Hz)] bias random walk",
+    "gyroscope_noise_density": "[rad/s/sqrt(Hz)] white noise (angle random walk)",
+    "gyroscope_random_walk": "[rad/s^2/sqrt(Hz)] bias random walk",
+    "rostopic": "topic the IMU was recorded on",
+    "update_rate": "[Hz] IMU rate",
+}
+KALIBR_KEYS = tuple(_KALIBR_COMMENTS)
+
+
+def kalibr_yaml(kalibr: Mapping[str, Any], notes: list[str] | None = None) -> str:
+    """Kalibr ``imu.yaml`` text with units in comments.
+
+    ``kalibr`` holds the four noise keys, ``update_rate`` and ``rostopic``; values must be > 0
+    (Kalibr rejects zeros). ``notes`` become leading comment lines (for instance that a random
+    walk is an upper bound because the record could not identify it).
+    """
+    lines = ["# IMU noise model for Kalibr, estimated by allan_ros from an Allan deviation fit."]
+    for note in notes or []:
+        lines.append(f"# NOTE: {note}")
+    for key in KALIBR_KEYS:
+        if key not in kalibr:
+            raise ValueError(f"kalibr block lacks {key!r}")
+        value = kalibr[key]
+        if key == "rostopic":
+            text = json.dumps(str(value))
+        else:
+            value = float(value)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"Kalibr rejects {key} = {value!r}: values must be > 0")
+            text = repr(value)
+        lines.append(f"{key}: {text}  # {_KALIBR_COMMENTS[key]}")
+    return "\n".join(lines) + "\n"
+
+
+def curves_csv(report: Mapping[str, Any]) -> str:
+    """``allan.csv``: one row per sensor, axis and tau: tau, dev, lower, upper, n, edf."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["sensor", "axis", "unit", "tau_s", "dev", "lower", "upper", "n", "edf"])
+    for sensor, block in report.get("sensors", {}).items():
+        unit = block.get("unit", "")
+        for axis, ax in block.get("axes", {}).items():
+            c = ax["curve"]
+            edf = c.get("edf", [None] * len(c["tau"]))
+            for row in zip(c["tau"], c["dev"], c["lo"], c["hi"], c["n"], edf):
+                writer.writerow([sensor, axis, unit] + ["" if v is None else _fmt(v) for v in row])
+    return buf.getvalue()
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    f = float(v)
+    return repr(f) if math.isfinite(f) else ""
+
+
+def write_outputs(report: Mapping[str, Any], out_dir: str | os.PathLike[str], *,
+                  prefix: str = "", plot: bool = True) -> dict[str, Path]:
+    """Write ``imu.yaml`` (when the report has a Kalibr block), ``report.json``, ``allan.csv``
+    and, when matplotlib is installed and ``plot`` is true, ``allan.png``, all atomically.
+
+    ``prefix`` (already passed through :func:`safe_name` here) distinguishes several IMUs of one
+    input in the same directory. Returns the written paths by kind; ``plot_error`` explains a
+    missing plot.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pre = f"{safe_name(prefix)}_" if prefix else ""
+    written: dict[str, Path] = {}
+    kalibr = report.get("kalibr")
+    if kalibr:
+        written["imu.yaml"] = atomic_write_text(
+            safe_join(out, f"{pre}imu.yaml"), kalibr_yaml(kalibr, report.get("kalibr_notes")))
+    written["report.json"] = atomic_write_text(safe_join(out, f"{pre}report.json"),
+                                               report_json(report))
+    written["allan.csv"] = atomic_write_text(safe_join(out, f"{pre}allan.csv"), curves_csv(report))
+    if plot:
+        from allan_ros import plot as plot_mod
+
+        png = plot_mod.render_png(report)
+        if png is not None:
+            written["allan.png"] = atomic_write_bytes(safe_join(out, f"{pre}allan.png"), png)
+    return written

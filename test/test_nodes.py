@@ -1,0 +1,313 @@
+"""In-process tests of the ROS 2 nodes (no launch_testing).
+
+Each test builds a private ``rclpy.context.Context``, loads the shipped YAML through
+``--params-file`` like ``ros2 run`` would, and spins a bounded ``spin_once`` loop until the
+expected messages arrive. Assertions are on message contents.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="needs rclpy (pip install '.[ros]')")
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import Vector3Stamped  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import Imu  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from allan_ros.allan import oadev_from_sums  # noqa: E402
+from allan_ros.nodes.analyzer_node import AllanAnalyzerNode  # noqa: E402
+from allan_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
+from allan_ros.nodes.driver_node import LSM9DS1DriverNode, to_time  # noqa: E402
+from allan_ros.nodes.messages import unpack  # noqa: E402
+from allan_ros.samples import ImuSamples  # noqa: E402
+from allan_ros.segments import static_segments  # noqa: E402
+from allan_ros.streaming import pooled_oavar  # noqa: E402
+from allan_ros.synth import NoiseSpec, generate  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DRIVER_YAML = str(ROOT / "config" / "lsm9ds1_driver.yaml")
+ANALYZER_YAML = str(ROOT / "config" / "allan_analyzer.yaml")
+
+
+@pytest.fixture()
+def ros() -> Iterator[tuple[Context, SingleThreadedExecutor]]:
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    try:
+        yield ctx, ex
+    finally:
+        ex.shutdown()
+        rclpy.shutdown(context=ctx)
+
+
+def spin_until(ex: SingleThreadedExecutor, cond: Callable[[], bool], timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.01)
+        if cond():
+            return True
+    return cond()
+
+
+def stamp(msg: Imu) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def levels(arrays: list[DiagnosticArray], name: str) -> list[bytes]:
+    return [s.level for a in arrays for s in a.status if s.name == name]
+
+
+def driver_node(ctx: Context, **overrides: object) -> LSM9DS1DriverNode:
+    params = [Parameter("device", value="sim")]
+    params += [Parameter(k, value=v) for k, v in overrides.items()]
+    return LSM9DS1DriverNode(context=ctx, parameter_overrides=params,
+                             cli_args=["--ros-args", "--params-file", DRIVER_YAML])
+
+
+def analyzer_node(ctx: Context, **overrides: object) -> AllanAnalyzerNode:
+    params = [Parameter(k, value=v) for k, v in overrides.items()]
+    return AllanAnalyzerNode(context=ctx, parameter_overrides=params,
+                             cli_args=["--ros-args", "--params-file", ANALYZER_YAML])
+
+
+# ---------------------------------------------------------------------------------- driver
+def test_driver_sim_publishes_rep145_imu_at_the_configured_rate(ros) -> None:
+    ctx, ex = ros
+    node = driver_node(ctx, odr_hz=238.0, diagnostics_period_s=0.5)
+    probe = rclpy.create_node("probe", context=ctx)
+    imu: list[Imu] = []
+    diags: list[DiagnosticArray] = []
+    mags: list = []
+    from sensor_msgs.msg import MagneticField, Temperature
+
+    temps: list = []
+    probe.create_subscription(Imu, "imu/data_raw", imu.append, SENSOR_QOS)
+    probe.create_subscription(MagneticField, "imu/mag", mags.append, SENSOR_QOS)
+    probe.create_subscription(Temperature, "imu/temperature", temps.append, SENSOR_QOS)
+    probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    ex.add_node(node)
+    ex.add_node(probe)
+    assert spin_until(ex, lambda: len(imu) >= 700 and len(diags) >= 3, 20.0)
+    for timer in node.timers:  # stop the driver, then drain what is in flight
+        timer.cancel()
+    spin_until(ex, lambda: False, 0.3)
+    t = np.array([stamp(m) for m in imu])
+    dt = np.diff(t)
+    assert np.all(dt > 0), "stamps must be strictly increasing"
+    # uniform stamps at the configured rate (the driver smooths read-time jitter)
+    assert np.median(dt) == pytest.approx(1 / 238.0, rel=0.02)
+    late = dt[len(dt) // 2:]
+    period = 1 / 238.0
+    # uniform stamps: 99 % of the steps within 5 % of the period (unsmoothed read times jitter by
+    # the 20 ms timer); a longer step is a real
+    # gap (samples lost on a loaded machine), which the driver must then have counted
+    assert np.percentile(np.abs(late - np.median(late)), 99) < 0.05 * period
+    if np.any(dt > 1.5 * period):
+        c = node.driver.counters
+        lost_in_transport = node.published - len(imu)  # best-effort QoS may drop
+        assert c.samples_lost + c.samples_dropped + c.fifo_overruns + lost_in_transport > 0
+    acc = np.array([[m.linear_acceleration.x, m.linear_acceleration.y,
+                     m.linear_acceleration.z] for m in imu])
+    assert acc[:, 2].mean() == pytest.approx(9.80665, abs=0.02)  # +g on z at rest (REP-103)
+    assert np.abs(acc[:, :2].mean(axis=0)).max() < 0.02
+    gyro = np.array([[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z]
+                     for m in imu])
+    assert gyro.mean() == pytest.approx(0.01, abs=0.002)  # the configured sim bias, rad/s
+    m0 = imu[0]
+    assert m0.header.frame_id == "imu_link"
+    assert m0.orientation_covariance[0] == -1.0
+    assert all(v == 0.0 for v in m0.angular_velocity_covariance)  # stddev 0 -> unknown
+    assert mags and temps
+    assert 10e-6 < math.hypot(mags[-1].magnetic_field.x, mags[-1].magnetic_field.y,
+                              mags[-1].magnetic_field.z) < 100e-6  # tesla, not gauss
+    assert temps[-1].temperature == pytest.approx(30.0, abs=1.0)
+    st = [s for a in diags for s in a.status if s.name == "lsm9ds1_driver: imu"][-1]
+    kv = {v.key: v.value for v in st.values}
+    assert st.level == DiagnosticStatus.OK, st.message
+    assert float(kv["configured_rate_hz"]) == 238.0
+    assert float(kv["achieved_rate_hz"]) == pytest.approx(238.0, rel=0.15)
+    assert "LSM9DS1" in st.hardware_id
+    node.destroy_node()
+    probe.destroy_node()
+
+
+def test_driver_bus_fault_goes_error_and_recovers(ros) -> None:
+    ctx, ex = ros
+    node = driver_node(ctx, diagnostics_period_s=0.3)
+    probe = rclpy.create_node("probe", context=ctx)
+    diags: list[DiagnosticArray] = []
+    imu: list[Imu] = []
+    probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    probe.create_subscription(Imu, "imu/data_raw", imu.append, SENSOR_QOS)
+    ex.add_node(node)
+    ex.add_node(probe)
+    name = "lsm9ds1_driver: imu"
+    assert spin_until(ex, lambda: DiagnosticStatus.OK in levels(diags, name), 10.0)
+    node.bus.nack_probability = 1.0  # a loose wire: every transfer NACKs
+    n_before = len(imu)
+    assert spin_until(ex, lambda: DiagnosticStatus.ERROR in levels(diags, name), 10.0)
+    n_fault = len(imu)
+    assert n_fault - n_before < 60  # nothing made up while the bus is dead
+    node.bus.nack_probability = 0.0
+    diags.clear()
+    assert spin_until(ex, lambda: levels(diags, name)[-1:] == [DiagnosticStatus.OK]
+                      and len(imu) > n_fault + 50, 15.0)
+    t = np.array([stamp(m) for m in imu])
+    assert np.all(np.diff(t) > 0)
+    kv = {v.key: v.value for a in diags for s in a.status for v in s.values}
+    assert int(kv["bus_errors"]) > 0
+    assert int(kv["reinits"]) >= 1
+    node.destroy_node()
+    probe.destroy_node()
+
+
+def test_driver_i2c_without_bus_fails_at_start_with_a_clear_message(ros) -> None:
+    from allan_ros.nodes.common import StartupError
+
+    ctx, _ = ros
+    with pytest.raises(StartupError, match="i2c"):
+        LSM9DS1DriverNode(context=ctx, parameter_overrides=[
+            Parameter("device", value="i2c"), Parameter("i2c_bus", value=250)],
+            cli_args=["--ros-args", "--params-file", DRIVER_YAML])
+
+
+# ---------------------------------------------------------------------------------- analyzer
+def _imu_msgs(samples: ImuSamples) -> list[Imu]:
+    out = []
+    for t, g, a in zip(samples.t, samples.gyro, samples.accel):
+        m = Imu()
+        m.header.stamp = to_time(float(t))
+        m.header.frame_id = "imu_link"
+        m.orientation_covariance[0] = -1.0
+        m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = map(float, g)
+        m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = map(float, a)
+        out.append(m)
+    return out
+
+
+def test_analyzer_matches_offline_analysis_and_latches(ros, tmp_path: Path) -> None:
+    ctx, ex = ros
+    fs, n = 200.0, 6000
+    gyro = generate(NoiseSpec(white=1e-3, bias=0.02), fs, n, seed=3)
+    accel = generate(NoiseSpec(white=4e-3), fs, n, seed=4) + np.array([0.0, 0.0, 9.80665])
+    t = 1000.0 + np.arange(n) / fs
+    samples = ImuSamples(t, gyro, accel, "imu_link")
+    node = analyzer_node(ctx, fs_hz=fs, publish_period_s=0.5, min_static_s=2.0,
+                         static_window_s=0.25, tau_max_s=4.0, output_dir=str(tmp_path))
+    src = rclpy.create_node("source", context=ctx)
+    pub = src.create_publisher(Imu, "imu/data_raw", SENSOR_QOS)
+    ex.add_node(node)
+    ex.add_node(src)
+    assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 5.0)
+    msgs = _imu_msgs(samples)
+    for i in range(0, n, 100):
+        for m in msgs[i:i + 100]:
+            pub.publish(m)
+        want = min(n, i + 100)
+        assert spin_until(ex, lambda want=want: node.received >= want, 5.0)
+    assert spin_until(ex, lambda: node.analyzer.counters.accepted == n, 10.0), (
+        f"analyzer accepted {node.analyzer.counters.accepted} of {n} messages")
+    node.analyzer.flush()
+    node.report = None
+    assert spin_until(ex, lambda: node.report is not None, 5.0)
+
+    # a subscriber created after publication still receives the latched outputs
+    late = rclpy.create_node("late_filter", context=ctx)
+    got: dict[str, list] = {"curve": [], "noise": [], "cov": [], "bias": []}
+    late.create_subscription(Float64MultiArray, "allan/gyro/curve", got["curve"].append,
+                             LATCHED_QOS)
+    late.create_subscription(Float64MultiArray, "allan/gyro/noise", got["noise"].append,
+                             LATCHED_QOS)
+    late.create_subscription(Imu, "allan/noise_covariance", got["cov"].append, LATCHED_QOS)
+    late.create_subscription(Vector3Stamped, "allan/gyro_bias", got["bias"].append, LATCHED_QOS)
+    ex.add_node(late)
+    assert spin_until(ex, lambda: all(got.values()), 5.0), {k: len(v) for k, v in got.items()}
+
+    curve = unpack(got["curve"][-1])  # (axis, field, tau)
+    assert curve.shape[:2] == (3, 5)
+    m = np.rint(curve[0, 0] * fs).astype(np.int64)
+    # the offline path on the same samples: same windows, same pooled sums
+    cfg = node.analyzer.config.detector
+    segs = static_segments(samples, cfg, fs=fs)
+    assert segs
+    sumsq, count, n_used = pooled_oavar(samples.gyro, fs, m, segs)
+    offline = oadev_from_sums(fs, m, sumsq, count, n_samples=int(n_used))
+    for a in range(3):
+        np.testing.assert_allclose(curve[a, 1], offline.dev[:, a], rtol=1e-9)
+        np.testing.assert_allclose(curve[a, 4], offline.n, rtol=0)
+        assert np.all(curve[a, 2] < curve[a, 1]) and np.all(curve[a, 1] < curve[a, 3])
+    noise = unpack(got["noise"][-1])  # (axis, term, field)
+    white = noise[:, 1, 0]
+    np.testing.assert_allclose(white, 1e-3, rtol=0.1)  # rad/s/sqrt(Hz)
+    cov = got["cov"][-1]
+    np.testing.assert_allclose(cov.angular_velocity_covariance[0], white[0] ** 2 * fs,
+                               rtol=1e-6)  # per-sample variance N^2 fs
+    assert got["bias"][-1].vector.z == pytest.approx(0.02, abs=0.002)  # mean rate of the stop
+
+    # ~/save writes the offline tool's formats
+    cli = late.create_client(Trigger, "allan_analyzer/save")
+    assert cli.wait_for_service(timeout_sec=5.0)
+    fut = cli.call_async(Trigger.Request())
+    assert spin_until(ex, fut.done, 10.0)
+    assert fut.result().success, fut.result().message
+    for name in ("imu.yaml", "report.json", "allan.csv"):
+        assert (tmp_path / name).stat().st_size > 0
+    node.destroy_node()
+    src.destroy_node()
+    late.destroy_node()
+
+
+def test_analyzer_diagnostics_stale_without_data_then_warn_while_collecting(ros) -> None:
+    ctx, ex = ros
+    node = analyzer_node(ctx, stale_timeout_s=0.3)
+    probe = rclpy.create_node("probe", context=ctx)
+    diags: list[DiagnosticArray] = []
+    probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    ex.add_node(node)
+    ex.add_node(probe)
+    assert spin_until(ex, lambda: len(diags) >= 1, 5.0)
+    for name in ("allan_analyzer: gyro", "allan_analyzer: accel"):
+        assert levels(diags, name)[-1] == DiagnosticStatus.STALE
+    node._last_data = time.monotonic() + 3600.0  # data "arriving" but nothing analysed yet
+    diags.clear()
+    assert spin_until(ex, lambda: len(diags) >= 1, 5.0)
+    assert levels(diags, "allan_analyzer: gyro")[-1] == DiagnosticStatus.WARN
+    node.destroy_node()
+    probe.destroy_node()
+
+
+def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
+    """The README's rig: lsm9ds1_driver (sim) -> imu/data_raw -> allan_analyzer."""
+    ctx, ex = ros
+    driver = driver_node(ctx, odr_hz=238.0)
+    analyzer = analyzer_node(ctx, publish_period_s=1.0, min_static_s=1.0,
+                             static_window_s=0.25, tau_max_s=1.0)
+    late = rclpy.create_node("filter", context=ctx)
+    ex.add_node(driver)
+    ex.add_node(analyzer)
+    assert spin_until(ex, lambda: analyzer.report is not None, 30.0)
+    noise: list[Float64MultiArray] = []
+    late.create_subscription(Float64MultiArray, "allan/gyro/noise", noise.append, LATCHED_QOS)
+    ex.add_node(late)
+    assert spin_until(ex, lambda: bool(noise), 5.0)
+    white = unpack(noise[-1])[:, 1, 0]
+    # the sim's gyro white noise density is 5e-4 rad/s/sqrt(Hz) (shipped config)
+    np.testing.assert_allclose(white, 5e-4, rtol=0.3)
+    c = analyzer.analyzer.counters
+    assert c.rejected_out_of_order == 0 and c.rejected_nan == 0
+    driver.destroy_node()
+    analyzer.destroy_node()
+    late.destroy_node()

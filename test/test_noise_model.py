@@ -1,0 +1,308 @@
+"""Tests of allan_ros.noise_model: the IEEE 952 fit, its intervals, flags and outputs.
+
+Truth comes from allan_ros.synth records with known coefficients (or exact model curves);
+no expected number is copied from our own output.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import textwrap
+
+import numpy as np
+import pytest
+
+from allan_ros.allan import oadev
+from allan_ros.noise_model import (
+    KALIBR_COMMENTS,
+    TERMS,
+    UNITS,
+    approx_edf,
+    axis_fit_to_dict,
+    datasheet_units,
+    discrete_time,
+    fit_axis,
+    fit_result,
+    kalibr_block,
+    model_avar,
+    short_tau_slope,
+    slope_readoffs,
+)
+from allan_ros.synth import NoiseSpec, gauss_markov_avar, generate
+
+FLOOR = 2.0 * math.log(2.0) / math.pi
+
+
+def direct_oavar(rate: np.ndarray, fs: float, m: np.ndarray) -> np.ndarray:
+    """Independent overlapping AVAR (NIST SP 1065) for the tests that avoid allan.py."""
+    x = np.concatenate([[0.0], np.cumsum(rate - rate.mean())]) / fs
+    out = np.empty(len(m))
+    for i, mm in enumerate(m):
+        d = x[2 * mm :] - 2.0 * x[mm:-mm] + x[: -2 * mm]
+        out[i] = np.mean(d**2) / (2.0 * (mm / fs) ** 2)
+    return out
+
+
+def _coeffs(**kw: float) -> dict[str, float]:
+    return {t: kw.get(t, 0.0) for t in TERMS}
+
+
+# ------------------------------------------------------------------ exact curves
+
+
+def test_exact_curve_recovers_all_five_terms() -> None:
+    truth = _coeffs(quantization=3e-6, white_noise=2e-4, bias_instability=5e-5,
+                    random_walk=3e-6, rate_ramp=1e-7)
+    fs, n = 100.0, 2_000_000
+    m = np.unique(np.round(np.geomspace(1, n // 3, 60)).astype(int))
+    tau = m / fs
+    avar = model_avar(tau, truth)
+    edf = approx_edf(tau, fs, n, np.zeros(tau.size)) * 100.0  # very precise points
+    fit = fit_axis(tau, avar, edf, sensor="gyro", fs=fs)
+    for name, v in truth.items():
+        t = fit.terms[name]
+        assert t.identifiable, name
+        assert t.value == pytest.approx(v, rel=1e-3), name
+        assert t.lo95 <= v <= t.hi95
+        assert t.unit == UNITS["gyro"][name]
+
+
+def test_readoffs_on_pure_curves() -> None:
+    tau = np.geomspace(0.01, 1e4, 71)
+    n_only = slope_readoffs(tau, model_avar(tau, _coeffs(white_noise=3e-4)))
+    assert n_only["white_noise"] == pytest.approx(3e-4, rel=1e-9)
+    assert n_only["random_walk"] is None and n_only["rate_ramp"] is None
+    k_only = slope_readoffs(tau, model_avar(tau, _coeffs(random_walk=2e-6)))
+    assert k_only["random_walk"] == pytest.approx(2e-6, rel=1e-9)
+    q_only = slope_readoffs(tau, model_avar(tau, _coeffs(quantization=1e-5)))
+    assert q_only["quantization"] == pytest.approx(1e-5, rel=1e-9)
+    r_only = slope_readoffs(tau, model_avar(tau, _coeffs(rate_ramp=1e-6)))
+    assert r_only["rate_ramp"] == pytest.approx(1e-6, rel=1e-9)
+    b_only = slope_readoffs(tau, model_avar(tau, _coeffs(bias_instability=4e-5)))
+    assert b_only["bias_instability"] == pytest.approx(4e-5, rel=1e-9)
+    # 0.664 is sqrt(2 ln2 / pi); ori-drs/allan_variance_ros would report 0.664 B
+    assert math.sqrt(FLOOR) == pytest.approx(0.664, abs=5e-4)
+
+
+def test_short_tau_slope_of_ideal_curves() -> None:
+    tau = np.geomspace(0.01, 100, 41)
+    assert short_tau_slope(tau, 1e-6 / tau) == pytest.approx(-0.5, abs=1e-12)
+    assert short_tau_slope(tau, 1e-6 * tau) == pytest.approx(0.5, abs=1e-12)
+
+
+# ------------------------------------------------------------------ synthetic records
+
+
+def test_white_only_table_ii_slope_and_flags() -> None:
+    """Paper Table II: white-noise records give a -0.5 short-tau slope; only N identified."""
+    fs, n_dens = 100.0, 1e-3
+    slopes = []
+    for seed in range(3):
+        x = generate(NoiseSpec(white=n_dens), fs, 100_000, axes=1, seed=seed)
+        fit = fit_result(oadev(x, fs))[0]
+        slopes.append(fit.short_tau_slope)
+        n = fit.terms["white_noise"]
+        assert n.identifiable
+        assert n.value == pytest.approx(n_dens, rel=0.02)
+        assert not fit.terms["random_walk"].identifiable
+        assert not fit.terms["rate_ramp"].identifiable
+        for t in fit.terms.values():  # never a silent zero
+            assert t.value > 0 and math.isfinite(t.value)
+    assert np.all(np.abs(np.array(slopes) + 0.5) < 0.02), slopes
+
+
+def test_fit_without_allan_module_edf_from_approximation() -> None:
+    """The fit on a curve from the test's own direct estimator, EDF from NIST Table 5."""
+    fs = 50.0
+    spec = NoiseSpec(white=2e-4, random_walk=2e-5)
+    x = generate(spec, fs, 200_000, axes=1, seed=7)[:, 0]
+    m = np.unique(np.round(np.geomspace(1, 200_000 // 4, 25)).astype(int))
+    avar = direct_oavar(x, fs, m)
+    fit = fit_axis(m / fs, avar, None, sensor="accel", n_samples=x.size, fs=fs)
+    n = fit.terms["white_noise"]
+    k = fit.terms["random_walk"]
+    assert n.identifiable and n.value == pytest.approx(2e-4, rel=0.02)
+    assert k.identifiable and k.value == pytest.approx(2e-5, rel=0.3)
+    assert n.lo95 < n.lo68 < n.value < n.hi68 < n.hi95
+    assert n.unit == "m/s^2/sqrt(Hz)" and k.unit == "m/s^3/sqrt(Hz)"
+
+
+COVERAGE_SPEC = NoiseSpec(white=4.7e-5, bias_instability=5e-5, random_walk=1.28e-5)
+
+
+def test_coverage_of_95_percent_intervals_over_30_seeds() -> None:
+    """N, B, K 95 % intervals contain the truth in >= 90 % of 30 independent records.
+
+    10-minute records at 100 Hz with the white/flicker and flicker/RW crossovers at about 2 s
+    and 20 s (octave grid, Greenhall EDF from allan.oadev).
+    """
+    fs, n = 100.0, 60_000
+    truth = {"white_noise": COVERAGE_SPEC.white,
+             "bias_instability": COVERAGE_SPEC.bias_instability,
+             "random_walk": COVERAGE_SPEC.random_walk}
+    hits = {k: 0 for k in truth}
+    seeds = range(2000, 2030)
+    for seed in seeds:
+        x = generate(COVERAGE_SPEC, fs, n, axes=1, seed=seed)
+        fit = fit_result(oadev(x, fs))[0]
+        for k, v in truth.items():
+            t = fit.terms[k]
+            assert t.lo95 <= t.lo68 <= t.hi68 <= t.hi95
+            hits[k] += t.lo95 <= v <= t.hi95
+    cover = {k: h / len(seeds) for k, h in hits.items()}
+    assert all(c >= 0.9 for c in cover.values()), cover
+
+
+def test_three_hour_record_accuracy_median() -> None:
+    """3 h at 100 Hz (1.08 M samples): N within 2 %, B and K within 25 % in the median."""
+    fs, n = 100.0, 1_080_000
+    spec = NoiseSpec(white=5e-5, bias_instability=4e-5, random_walk=5e-6)
+    ratios: dict[str, list[float]] = {"white_noise": [], "bias_instability": [],
+                                      "random_walk": []}
+    truth = {"white_noise": spec.white, "bias_instability": spec.bias_instability,
+             "random_walk": spec.random_walk}
+    fits = []
+    for seed in (31, 32, 33):
+        x = generate(spec, fs, n, axes=1, seed=seed)
+        fit = fit_result(oadev(x, fs))[0]
+        fits.append(fit)
+        for k in ratios:
+            ratios[k].append(fit.terms[k].value / truth[k])
+    med = {k: float(np.median(v)) for k, v in ratios.items()}
+    assert abs(med["white_noise"] - 1.0) < 0.02, med
+    assert abs(med["bias_instability"] - 1.0) < 0.25, med
+    assert abs(med["random_walk"] - 1.0) < 0.25, med
+    assert sum(f.terms["random_walk"].identifiable for f in fits) >= 2
+    # the record is long enough for N already; advice values are non-negative or None
+    for f in fits:
+        assert f.record_advice["white_noise"] == 0.0
+        assert all(v is None or v >= 0 for v in f.record_advice.values())
+        # slope read-offs agree with the fit to within the usual read-off bias
+        assert f.readoffs["white_noise"] == pytest.approx(spec.white, rel=0.1)
+
+
+def test_thirty_second_record_sensible_flags() -> None:
+    fs = 100.0
+    gyro = generate(NoiseSpec(white=2e-4, bias_instability=5e-5, random_walk=3e-6), fs, 3000,
+                    seed=3)
+    accel = generate(NoiseSpec(white=2e-3, bias_instability=4e-4, random_walk=4e-5), fs, 3000,
+                     seed=4)
+    gf = fit_result(oadev(gyro, fs), sensor="gyro")
+    af = fit_result(oadev(accel, fs), sensor="accel")
+    assert len(gf) == 3 and len(af) == 3
+    for fit in gf + af:
+        assert fit.terms["white_noise"].identifiable
+        assert not fit.terms["random_walk"].identifiable
+        for t in fit.terms.values():
+            vals = (t.value, t.lo68, t.hi68, t.lo95, t.hi95)
+            assert all(math.isfinite(v) for v in vals), t
+            assert t.value > 0
+        k_more = fit.record_advice["random_walk"]
+        assert k_more is None or k_more > 0
+        json.dumps(axis_fit_to_dict(fit), allow_nan=False)
+    kb = kalibr_block(gf, af, fs)
+    for key in ("accelerometer_noise_density", "accelerometer_random_walk",
+                "gyroscope_noise_density", "gyroscope_random_walk"):
+        assert kb[key] > 0 and math.isfinite(kb[key])
+    assert any("gyroscope_random_walk" in note and "upper bound" in note
+               for note in kb["notes"])
+
+
+# ------------------------------------------------------------------ outputs
+
+
+def _fit_3axes(seed: int, spec: NoiseSpec, sensor: str, n: int = 60_000) -> list:
+    x = generate(spec, 100.0, n, seed=seed)
+    return fit_result(oadev(x, 100.0), sensor=sensor)
+
+
+def test_kalibr_block_max_and_mean() -> None:
+    specs = [NoiseSpec(white=1e-4), NoiseSpec(white=2e-4), NoiseSpec(white=4e-4)]
+    x = generate(specs, 100.0, 60_000, axes=3, seed=9)
+    gf = fit_result(oadev(x, 100.0), sensor="gyro")
+    af = _fit_3axes(10, NoiseSpec(white=1e-3, random_walk=1e-4), "accel")
+    kmax = kalibr_block(gf, af, 100.0, rostopic="/imu", mode="max")
+    kmean = kalibr_block(gf, af, 100.0, mode="mean")
+    assert kmax["gyroscope_noise_density"] == pytest.approx(4e-4, rel=0.03)
+    assert kmean["gyroscope_noise_density"] == pytest.approx(7e-4 / 3, rel=0.03)
+    assert kmax["rostopic"] == "/imu" and kmax["update_rate"] == 100.0
+    assert set(KALIBR_COMMENTS) >= {k for k in kmax if k != "notes"}
+    with pytest.raises(ValueError):
+        kalibr_block(gf, af, 100.0, mode="median")
+    with pytest.raises(ValueError):
+        kalibr_block(gf, [], 100.0)
+
+
+def test_discrete_time_and_gauss_markov_equivalent() -> None:
+    fs = 100.0
+    spec = NoiseSpec(white=2e-4, bias_instability=5e-5, random_walk=1e-5)
+    fit = _fit_3axes(12, spec, "gyro", n=120_000)[0]
+    dt = discrete_time(fit, fs)
+    n = fit.terms["white_noise"].value
+    k = fit.terms["random_walk"].value
+    b = fit.terms["bias_instability"].value
+    assert dt["white_noise_variance_per_sample"] == pytest.approx(n**2 * fs, rel=1e-12)
+    assert dt["bias_random_walk_variance_per_step"] == pytest.approx(k**2 / fs, rel=1e-12)
+    # the GM process peaks exactly at the flicker floor, at the tau of the curve minimum
+    sigma, t_gm = dt["gauss_markov_sigma"], dt["gauss_markov_tau_s"]
+    tau = np.geomspace(t_gm / 100, t_gm * 100, 20001)
+    gm = gauss_markov_avar(tau, sigma, t_gm)
+    i = int(np.argmax(gm))
+    assert gm[i] == pytest.approx(FLOOR * b**2, rel=1e-3)
+    assert tau[i] == pytest.approx(fit.tau_b, rel=0.01)
+    phi = dt["gauss_markov_phi"]
+    assert dt["gauss_markov_variance_per_step"] == pytest.approx(sigma**2 * (1 - phi**2))
+    json.dumps(dt, allow_nan=False)
+
+
+def test_axis_fit_to_dict_and_datasheet_units() -> None:
+    deg = math.pi / 180.0
+    spec = NoiseSpec(white=0.5 * deg / 60.0, bias_instability=10.0 * deg / 3600.0)
+    fit = _fit_3axes(13, spec, "gyro", n=120_000)[0]
+    d = axis_fit_to_dict(fit, "gyro")
+    text = json.dumps(d, allow_nan=False)
+    assert "rad/s/sqrt(Hz)" in text
+    for name in TERMS:
+        term = d["terms"][name]
+        assert set(term) >= {"value", "lo68", "hi68", "lo95", "hi95", "unit", "identifiable",
+                             "method"}
+    ds = datasheet_units(fit, "gyro")
+    # deg/sqrt(h) and deg/h of the fitted values, converted back by hand
+    assert ds["white_noise"]["deg/sqrt(h)"] == pytest.approx(
+        fit.terms["white_noise"].value / deg * 60.0, rel=1e-12)
+    assert ds["white_noise"]["deg/sqrt(h)"] == pytest.approx(0.5, rel=0.03)
+    assert ds["bias_instability"]["deg/h"] == pytest.approx(10.0, rel=0.3)
+    accel = NoiseSpec(white=100e-6 * 9.80665)  # 100 ug/sqrt(Hz)
+    af = _fit_3axes(14, accel, "accel")[0]
+    assert datasheet_units(af, "accel")["white_noise"]["ug/sqrt(Hz)"] == pytest.approx(
+        100.0, rel=0.03)
+    assert any(re.match(r"(record .* more for [QNBKR])|([QNBKR]: )", s)
+               for s in d["record_advice_text"])
+
+
+def test_docstring_example_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    import allan_ros.noise_model as nm
+
+    doc = nm.__doc__ or ""
+    code = doc.split('python -c "', 1)[1].split('"\n', 1)[0]
+    exec(compile(textwrap.dedent(code), "noise_model-docstring", "exec"), {})
+    out = capsys.readouterr().out
+    assert "gyroscope_noise_density" in out and "Term(" in out
+
+
+def test_bad_arguments() -> None:
+    tau = np.array([0.1, 1.0, 10.0])
+    with pytest.raises(ValueError):
+        fit_axis(tau, np.ones(2), None, n_samples=100, fs=10.0)
+    with pytest.raises(ValueError):
+        fit_axis(tau, np.ones(3), None)  # no EDF and no record size
+    with pytest.raises(ValueError):
+        fit_axis(tau, np.ones(3), np.ones(3), sensor="magnetometer")
+    with pytest.raises(ValueError):
+        discrete_time(fit_axis(tau, 1e-6 / tau, np.full(3, 50.0)), 0.0)
+    # unusable points are dropped, an empty curve gives flagged NaN terms, not an exception
+    empty = fit_axis(tau, np.full(3, np.nan), np.ones(3))
+    assert not any(t.identifiable for t in empty.terms.values())
+    json.dumps(axis_fit_to_dict(empty), allow_nan=False)
