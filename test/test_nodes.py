@@ -296,18 +296,47 @@ def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
     analyzer = analyzer_node(ctx, publish_period_s=1.0, min_static_s=1.0,
                              static_window_s=0.25, tau_max_s=1.0)
     late = rclpy.create_node("filter", context=ctx)
+    probe = rclpy.create_node("probe", context=ctx)
+    seen: list[Imu] = []
+    probe.create_subscription(Imu, "imu/data_raw", seen.append, SENSOR_QOS)
     ex.add_node(driver)
     ex.add_node(analyzer)
+    ex.add_node(probe)
     assert spin_until(ex, lambda: analyzer.report is not None, 30.0)
+    for timer in driver.timers:  # stop the chip, drain, then compare on the same messages
+        timer.cancel()
+    spin_until(ex, lambda: False, 0.5)
+    analyzer._on_batch()
+    analyzer.analyzer.flush()
+    analyzer._on_publish()
     noise: list[Float64MultiArray] = []
+    curves: list[Float64MultiArray] = []
     late.create_subscription(Float64MultiArray, "allan/gyro/noise", noise.append, LATCHED_QOS)
+    late.create_subscription(Float64MultiArray, "allan/accel/curve", curves.append, LATCHED_QOS)
     ex.add_node(late)
-    assert spin_until(ex, lambda: bool(noise), 5.0)
+    assert spin_until(ex, lambda: bool(noise) and bool(curves), 5.0)
     white = unpack(noise[-1])[:, 1, 0]
     # the sim's gyro white noise density is 5e-4 rad/s/sqrt(Hz) (shipped config)
     np.testing.assert_allclose(white, 5e-4, rtol=0.3)
     c = analyzer.analyzer.counters
     assert c.rejected_out_of_order == 0 and c.rejected_nan == 0
+
+    # the offline analysis of the very messages the analyzer received gives the same curve
+    assert len(seen) == analyzer.received == driver.published
+    samples = ImuSamples(
+        [stamp(m) for m in seen],
+        [[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in seen],
+        [[m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z]
+         for m in seen])
+    fs = analyzer.analyzer.fs
+    curve = unpack(curves[-1])
+    m = np.rint(curve[0, 0] * fs).astype(np.int64)
+    segs = static_segments(samples, analyzer.analyzer.config.detector, fs=fs)
+    sumsq, count, n_used = pooled_oavar(samples.accel, fs, m, segs)
+    offline = oadev_from_sums(fs, m, sumsq, count, n_samples=int(n_used))
+    for a in range(3):
+        np.testing.assert_allclose(curve[a, 1], offline.dev[:, a], rtol=1e-9)
     driver.destroy_node()
     analyzer.destroy_node()
     late.destroy_node()
+    probe.destroy_node()
