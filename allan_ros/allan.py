@@ -486,13 +486,36 @@ def oavar_sums(x: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (out[:, 0] if one_d else out), count.astype(np.int64)
 
 
+#: From this many averaging factors on, :func:`oavar_sums_auto` uses the FFT engine of
+#: :mod:`allan_ros.fast` (measured crossover on a 2-core machine: ~150-350 taus for 1-4 M
+#: samples; below it the direct O(N)-per-m loop is faster). ``taus='all'`` is always fast.
+FAST_MIN_TAUS = 300
+
+
+def oavar_sums_auto(x: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`oavar_sums` by the cheaper exact method: direct for few ``m``, FFT for many.
+
+    Same contract and, to rel. 1e-9 (the fast engine's guaranteed error bound, with a direct
+    fallback wherever its bound is not met), the same numbers as :func:`oavar_sums`.
+    Non-finite input always takes the direct path (which propagates NaN).
+    """
+    mi = np.atleast_1d(np.asarray(m))
+    if mi.size >= FAST_MIN_TAUS:
+        arr = np.asarray(x, dtype=np.float64)
+        if np.all(np.isfinite(arr)):
+            from allan_ros.fast import oavar_sums_fast
+
+            return oavar_sums_fast(arr, mi)
+    return oavar_sums(x, m)
+
+
 def _variances(kind: str, x: np.ndarray, m: np.ndarray, fs: float) -> tuple[np.ndarray,
                                                                               np.ndarray]:
     """Variance (k, c) and number of terms (k,) for phase x of shape (N, c)."""
     npts, c = x.shape
     tau = m.astype(np.float64) / fs
     if kind == "oadev":
-        sums, cnt0 = oavar_sums(x, m)      # the hook for the fast engine (same contract)
+        sums, cnt0 = oavar_sums_auto(x, m)  # direct or FFT engine, whichever is cheaper
         return sums.reshape(m.size, c) / (2.0 * tau[:, None] ** 2 * cnt0[:, None]), cnt0
     d, overlapping, modified = _KIND_INFO[kind]
     out = np.empty((m.size, c))

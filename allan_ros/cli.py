@@ -1,20 +1,894 @@
-"""`allan_offline`: not implemented yet (tracked in issue 5)."""
+"""``allan_offline``: IMU noise analysis of recordings (rosbag2 MCAP/sqlite3, ROS 1 bags, CSV).
+
+For every input and IMU topic the tool reads the samples (``header.stamp`` or log time, never
+interpolated or re-sorted), reports the timing (rate, jitter, gaps, out-of-order stamps), pools
+the overlapping Allan variance over the static, gap-free windows (the same
+:func:`allan_ros.analysis.analyze` the live analyzer uses; NIST SP 1065 eq. 14), fits the
+IEEE Std 952 noise model and writes ``imu.yaml`` (Kalibr), ``report.json`` (schema 1),
+``allan.csv`` and ``allan.png``.
+
+A CSV file without gyro/accel columns (e.g. one fractional-frequency column) is analysed
+generically (overlapping Allan deviation per column, ``sensors.data`` in the report, no Kalibr
+block).
+
+Several inputs, or a directory of recordings, are processed in parallel worker processes, each
+writing into ``OUT/<input name>/``; a summary table (one row per input and IMU) is printed and
+written to ``OUT/summary.csv``.
+
+Exit codes: 0 ok, 1 analysis failure (e.g. a record too short), 2 usage or input error. With
+several inputs the exit code is the worst one.
+"""
 
 from __future__ import annotations
 
 import argparse
+import csv
+import functools
+import io
+import math
+import os
 import sys
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PROG = "allan_offline"
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+TAU_CHOICES = ("octave", "decade", "all")
+RECORDING_SUFFIXES = (".mcap", ".db3", ".bag", ".csv", ".tsv")
+"""File suffixes picked up when a directory of recordings is given."""
+PROGRESS_MIN_BYTES = 16 << 20
+"""Inputs at least this large get a progress bar on a terminal (``--progress`` forces it)."""
+
+SUMMARY_FIELDS = (
+    "input", "topic", "samples", "rate_hz", "static_s",
+    "gyro_N [rad/s/sqrt(Hz)]", "gyro_B [rad/s]", "gyro_K [rad/s^2/sqrt(Hz)]",
+    "accel_N [m/s^2/sqrt(Hz)]", "accel_K [m/s^3/sqrt(Hz)]", "status",
+)
+"""Columns of ``summary.csv`` (N white noise, B bias instability, K random walk, SI units)."""
+_SHORT = ("input", "topic", "samples", "rate_hz", "static_s", "gyro_N", "gyro_B", "gyro_K",
+          "accel_N", "accel_K", "status")
+
+EPILOG = """\
+inputs:
+  a rosbag2 directory (metadata.yaml; MCAP or sqlite3 storage), a bare .mcap, a .db3, a ROS 1
+  .bag, a .csv/.tsv file, or a directory of such recordings (searched recursively; a rosbag2
+  directory counts as one input).
+
+outputs (in --out; with several inputs in --out/<input name>/, plus --out/summary.csv):
+  imu.yaml     Kalibr IMU noise model (not for generic CSV data)
+  report.json  full report, schema 1 (input timing, gaps, lost data, curves, fitted terms)
+  allan.csv    the Allan deviation curves with confidence bounds
+  allan.png    the plot (needs matplotlib)
+  several IMU topics of one input get the topic as a file-name prefix.
+
+exit codes: 0 ok, 1 analysis failure (record too short, ...), 2 usage or input error.
+
+examples:
+  allan_offline rosbag2_2024_06_01/ --out imu_noise
+  allan_offline robot.mcap --topic /imu/data_raw --json > report.json
+  allan_offline fleet_bags/ --topic '*' --jobs 4
+  allan_offline log.csv --columns t,gx,gy,gz,ax,ay,az --gyro-unit deg/s --accel-unit g
+  allan_offline clock.csv --columns y --rate 1
+"""
+
+
+class UsageError(Exception):
+    """A bad command line (exit code 2)."""
+
+
+class AnalysisFailure(Exception):
+    """The input was read but could not be analysed (exit code 1)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(message)
+
+
+# ---------------------------------------------------------------------------------------------
+# options
+
+
+@dataclass(frozen=True)
+class Options:
+    """Everything a worker needs, picklable (the parsed command line).
+
+    Attributes mirror the flags of :func:`build_parser`; units SI (rad/s, m/s^2, s, Hz).
+    """
+
+    topics: tuple[str, ...] | None = None     # None: auto; ('*',): every Imu topic
+    time_base: str = "header"
+    rate: float | None = None
+    columns: str | None = None
+    gyro_unit: str = "rad/s"
+    accel_unit: str = "m/s^2"
+    time_unit: str | None = None
+    delimiter: str | None = None
+    taus: Any = 10
+    tau_max: float | None = None
+    confidence: float = 0.683
+    kalibr_mode: str = "max"
+    detect_static: bool = True
+    gyro_sigma: float | None = None
+    accel_sigma: float | None = None
+    min_static: float | None = None
+    max_gap_factor: float = 1.5
+    rostopic: str | None = None
+    plot: bool = True
+    json: bool = False
+    quiet: bool = False
+    progress: str = "auto"                    # 'auto' | 'always' | 'never'
+
+
+def parse_taus(text: str) -> str | int:
+    """``--taus``: 'octave', 'decade', 'all' or a positive int (points per decade)."""
+    t = text.strip().lower()
+    if t in TAU_CHOICES:
+        return t
+    try:
+        p = int(t)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected octave, decade, all or points per decade (int >= 1), got {text!r}"
+        ) from None
+    if p < 1:
+        raise argparse.ArgumentTypeError(f"points per decade must be >= 1, got {p}")
+    return p
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def _jobs(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"--jobs must be >= 1, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``allan_offline``."""
+    p = _Parser(
+        prog=PROG,
+        description="IMU noise analysis (Allan deviation, IEEE 952 fit, Kalibr imu.yaml) of "
+                    "rosbag2 (MCAP, sqlite3), ROS 1 bags and CSV files.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="recording(s): bag directory, .mcap, .db3, .bag, .csv/.tsv, or a "
+                        "directory of recordings")
+    p.add_argument("-o", "--out", type=Path, default=Path("allan_out"), metavar="DIR",
+                   help="output directory (default ./allan_out); nothing is written outside it")
+    g = p.add_argument_group("topics and time")
+    g.add_argument("-t", "--topic", action="append", metavar="TOPIC",
+                   help="sensor_msgs/msg/Imu topic (repeatable); '*' = every Imu topic; "
+                        "default: the only Imu topic of the recording")
+    g.add_argument("--all-topics", action="store_true", help="same as --topic '*'")
+    g.add_argument("--time-base", choices=("header", "log"), default="header",
+                   help="header.stamp (default) or the recorder's log time")
+    g.add_argument("--rate", type=_positive, metavar="HZ",
+                   help="sample rate [Hz] (default: from the stamps; required for a CSV file "
+                        "without time column)")
+    c = p.add_argument_group("CSV input")
+    c.add_argument("--columns", metavar="NAMES",
+                   help="file columns in order, e.g. t,gx,gy,gz,ax,ay,az ('_' skips a column; "
+                        "other names are generic data columns, e.g. y); default: from the "
+                        "header or the column count")
+    c.add_argument("--gyro-unit", choices=("rad/s", "deg/s"), default="rad/s",
+                   help="unit of the gyro columns (default rad/s)")
+    c.add_argument("--accel-unit", choices=("m/s^2", "g"), default="m/s^2",
+                   help="unit of the accel columns (default m/s^2)")
+    c.add_argument("--time-unit", choices=("s", "ms", "us", "ns"),
+                   help="unit of the time column (default s; ns for a %%time header)")
+    c.add_argument("--delimiter", metavar="CHAR",
+                   help="field separator (default: tab, comma or semicolon from the first "
+                        "line, else whitespace)")
+    a = p.add_argument_group("analysis")
+    a.add_argument("--taus", type=parse_taus, default=10, metavar="GRID",
+                   help="tau grid: octave, decade, all, or points per decade (default 10)")
+    a.add_argument("--tau-max", type=_positive, metavar="S",
+                   help="require averaging times up to S seconds (fails, saying how long a "
+                        "record is needed, when the static data are too short)")
+    a.add_argument("--confidence", type=float, default=0.683, metavar="P",
+                   help="two-sided confidence level of the bounds (default 0.683)")
+    a.add_argument("--kalibr-mode", choices=("max", "mean"), default="max",
+                   help="imu.yaml value over the axes: worst (default) or mean")
+    a.add_argument("--no-static-detection", action="store_true",
+                   help="use every gap-free stretch instead of the detected static windows")
+    a.add_argument("--gyro-sigma", type=_positive, metavar="RAD_S",
+                   help="static detector: per-sample gyro noise [rad/s] (default 0.01)")
+    a.add_argument("--accel-sigma", type=_positive, metavar="M_S2",
+                   help="static detector: per-sample accel noise [m/s^2] (default 0.05)")
+    a.add_argument("--min-static", type=_positive, metavar="S",
+                   help="static detector: shortest window used [s] (default 5)")
+    a.add_argument("--max-gap-factor", type=float, default=1.5, metavar="F",
+                   help="a stamp step above F nominal periods is a gap that splits a window "
+                        "(default 1.5)")
+    a.add_argument("--rostopic", metavar="TOPIC",
+                   help="rostopic written into imu.yaml (default: the analysed topic)")
+    o = p.add_argument_group("output")
+    o.add_argument("--json", action="store_true",
+                   help="print the report as JSON on stdout (nothing else goes to stdout)")
+    o.add_argument("--no-plot", action="store_true", help="do not write allan.png")
+    o.add_argument("-j", "--jobs", type=_jobs, metavar="N",
+                   help="worker processes for several inputs (default min(cpus, inputs))")
+    o.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bar and no notes on stderr (errors are still printed)")
+    o.add_argument("--progress", action="store_true",
+                   help="always draw the progress bar (default: on a terminal, large inputs)")
+    return p
+
+
+def options_from_args(args: argparse.Namespace) -> Options:
+    """Validate the parsed flags and turn them into :class:`Options` (UsageError if bad)."""
+    if not (0.0 < args.confidence < 1.0):
+        raise UsageError(f"--confidence must be in (0, 1), got {args.confidence}")
+    if not (args.max_gap_factor > 1.0):
+        raise UsageError(f"--max-gap-factor must be > 1, got {args.max_gap_factor}")
+    topics: tuple[str, ...] | None = None
+    if args.all_topics or (args.topic and "*" in args.topic):
+        topics = ("*",)
+    elif args.topic:
+        topics = tuple(dict.fromkeys(args.topic))
+    return Options(
+        topics=topics, time_base=args.time_base, rate=args.rate, columns=args.columns,
+        gyro_unit=args.gyro_unit, accel_unit=args.accel_unit, time_unit=args.time_unit,
+        delimiter=args.delimiter, taus=args.taus, tau_max=args.tau_max,
+        confidence=args.confidence, kalibr_mode=args.kalibr_mode,
+        detect_static=not args.no_static_detection, gyro_sigma=args.gyro_sigma,
+        accel_sigma=args.accel_sigma, min_static=args.min_static,
+        max_gap_factor=args.max_gap_factor, rostopic=args.rostopic, plot=not args.no_plot,
+        json=args.json, quiet=args.quiet,
+        progress="never" if args.quiet else ("always" if args.progress else "auto"),
+    )
+
+
+def analysis_config(opts: Options, rostopic: str | None = None) -> Any:
+    """The :class:`allan_ros.analysis.AnalysisConfig` the options describe.
+
+    ``rostopic`` (the analysed topic) goes into ``imu.yaml`` unless ``--rostopic`` overrides.
+    """
+    from allan_ros.analysis import AnalysisConfig
+    from allan_ros.segments import DetectorConfig
+
+    det: dict[str, Any] = {}
+    if opts.gyro_sigma is not None:
+        det["gyro_sigma"] = opts.gyro_sigma
+    if opts.accel_sigma is not None:
+        det["accel_sigma"] = opts.accel_sigma
+    if opts.min_static is not None:
+        det["min_static_s"] = opts.min_static
+    kw: dict[str, Any] = {}
+    topic = opts.rostopic or rostopic
+    if topic:
+        kw["rostopic"] = topic
+    return AnalysisConfig(taus=opts.taus, detect_static=opts.detect_static,
+                          detector=DetectorConfig(**det), max_gap_factor=opts.max_gap_factor,
+                          confidence=opts.confidence, kalibr_mode=opts.kalibr_mode,
+                          fs=opts.rate, **kw)
+
+
+# ---------------------------------------------------------------------------------------------
+# inputs
+
+
+def _is_bag_dir(path: Path) -> bool:
+    return path.is_dir() and (path / "metadata.yaml").is_file()
+
+
+def expand_inputs(paths: Sequence[str | os.PathLike[str]], *,
+                  exclude: str | os.PathLike[str] | None = None) -> tuple[list[Path], bool]:
+    """The recordings named on the command line, and whether this is a batch run.
+
+    A rosbag2 directory (with ``metadata.yaml``) is one input; any other directory is searched
+    recursively for rosbag2 directories and ``.mcap``/``.db3``/``.bag``/``.csv``/``.tsv`` files
+    (sorted), skipping the directory ``exclude`` (the output directory, whose ``allan.csv``
+    files are no input). Missing paths are kept (their worker reports the error). Batch:
+    several inputs, or a directory of recordings.
+    """
+    skip = Path(exclude).resolve() if exclude is not None else None
+    out: list[Path] = []
+    batch = len(paths) > 1
+    for raw in paths:
+        p = Path(raw)
+        if p.is_dir() and not _is_bag_dir(p):
+            batch = True
+            found: list[Path] = []
+            for root, dirs, files in os.walk(p):
+                r = Path(root)
+                if skip is not None and r.resolve() == skip:
+                    dirs[:] = []
+                    continue
+                if r != p and _is_bag_dir(r):
+                    found.append(r)
+                    dirs[:] = []
+                    continue
+                dirs.sort()
+                found.extend(r / f for f in sorted(files)
+                             if Path(f).suffix.lower() in RECORDING_SUFFIXES)
+            if not found:
+                out.append(p)  # its worker says: not a recording
+            out.extend(sorted(found))
+        else:
+            out.append(p)
+    return list(dict.fromkeys(out)), batch
+
+
+def input_names(paths: Sequence[Path]) -> list[str]:
+    """Unique, safe directory names for batch outputs (relative path from the common parent)."""
+    from allan_ros.report import safe_name
+
+    absolute = [p.absolute() for p in paths]
+    try:
+        common = Path(os.path.commonpath([str(a.parent) for a in absolute]))
+    except ValueError:
+        common = None
+    names: list[str] = []
+    for a in absolute:
+        rel = a.relative_to(common) if common is not None else Path(a.name)
+        base = safe_name(str(rel), default="input")
+        name, k = base, 2
+        while name in names:
+            name, k = f"{base}_{k}", k + 1
+        names.append(name)
+    return names
+
+
+# ---------------------------------------------------------------------------------------------
+# one input
+
+
+@dataclass
+class Outcome:
+    """What a worker hands back: summary rows, exit code, messages for stderr, reports."""
+
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    code: int = EXIT_OK
+    messages: list[str] = field(default_factory=list)
+    reports: list[dict[str, Any]] = field(default_factory=list)
+    missing_plot: bool = False
+
+    def fail(self, code: int, display: str, topic: str, message: str) -> None:
+        self.code = max(self.code, code)
+        kind = "error" if code == EXIT_USAGE else "analysis failed"
+        self.messages.append(f"{PROG}: {kind}: {message}")
+        self.rows.append(_row(display, topic, status=f"{'error' if code == 2 else 'failed'}: "
+                                                      f"{message}"))
+
+
+def _row(display: str, topic: str, **values: Any) -> dict[str, Any]:
+    row: dict[str, Any] = dict.fromkeys(SUMMARY_FIELDS, "")
+    row.update(input=display, topic=topic)
+    for k, v in values.items():
+        row[k] = v
+    return row
+
+
+def _agg(values: Sequence[float | None], mode: str) -> float | None:
+    vals = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    if not vals:
+        return None
+    return max(vals) if mode == "max" else float(np.mean(vals))
+
+
+def summary_row(report: Mapping[str, Any], display: str, topic: str) -> dict[str, Any]:
+    """One summary row from a report: white noise N and random walk K as in ``imu.yaml``,
+    bias instability B over the axes by the Kalibr mode (identifiable values only)."""
+    win = report.get("analysis", {}).get("windows", {})
+    mode = report.get("analysis", {}).get("kalibr_mode", "max")
+    kal = report.get("kalibr") or {}
+    row = _row(display, topic, samples=report.get("input", {}).get("message_count", ""),
+               rate_hz=report.get("sample_rate_hz"), static_s=win.get("static_time_s"))
+    gyro = report.get("sensors", {}).get("gyro")
+    if gyro:
+        bs = [ax["terms"]["bias_instability"] for ax in gyro["axes"].values()]
+        row["gyro_B [rad/s]"] = _agg([b["value"] for b in bs if b.get("identifiable")], mode)
+    row["gyro_N [rad/s/sqrt(Hz)]"] = kal.get("gyroscope_noise_density")
+    row["gyro_K [rad/s^2/sqrt(Hz)]"] = kal.get("gyroscope_random_walk")
+    row["accel_N [m/s^2/sqrt(Hz)]"] = kal.get("accelerometer_noise_density")
+    row["accel_K [m/s^3/sqrt(Hz)]"] = kal.get("accelerometer_random_walk")
+    lost = report.get("input", {}).get("lost") or []
+    row["status"] = f"partial: {len(lost)} lost-data note(s)" if lost else "ok"
+    return row
+
+
+def _tau_max_m(opts: Options, fs: float) -> int:
+    """Smallest averaging factor of the ``--taus`` grid with tau >= ``--tau-max``."""
+    from allan_ros.allan import tau_grid
+
+    assert opts.tau_max is not None
+    target = opts.tau_max * fs * (1.0 - 1e-9)
+    n_big = int(4.0 * opts.tau_max * fs) + 16
+    m = tau_grid(n_big, fs, opts.taus, kind="oadev")
+    above = m[m >= target]
+    return int(above[0]) if above.size else max(1, math.ceil(target))
+
+
+def _need_text(opts: Options, cfg: Any, fs: float | None) -> str:
+    """How much static, gap-free record the analysis needs, in words."""
+    dt = 1.0 / fs if fs else 0.0
+    det = cfg.detector
+    edge = 2.0 * (det.window_s if det.trim_s is None else max(det.window_s, det.trim_s))
+    base = (det.min_static_s + edge) if opts.detect_static else 3.0 * dt
+    if opts.tau_max and fs:
+        m = _tau_max_m(opts, fs)
+        # overlapping Allan deviation at m needs N - 2m >= 2 phase points, N = n + 1 samples
+        need = max(base, (2 * m + 1) * dt + (edge if opts.detect_static else 0.0))
+        what = (f"tau = {m * dt:.4g} s (the first --taus grid point >= --tau-max "
+                f"{opts.tau_max:g} s) needs a window of 2 tau + 1 sample"
+                + (f" plus {edge:g} s of detector edges" if opts.detect_static else ""))
+    else:
+        need = base
+        what = (f"the static detector needs {det.min_static_s:g} s (--min-static) plus "
+                f"{edge:g} s of edges" if opts.detect_static else "at least 3 samples")
+    return f"{what}: record at least {math.ceil(need * 10.0) / 10.0:.1f} s of static, " \
+           "gap-free data"
+
+
+def _analyse_imu(samples: Any, meta: dict[str, Any], opts: Options, display: str,
+                 phase: Callable[[str], None] | None) -> dict[str, Any]:
+    from allan_ros.analysis import analyze, estimate_rate
+    from allan_ros.io import timing_report
+
+    topic = meta.get("topic", "")
+    cfg = analysis_config(opts, topic if meta.get("storage") != "csv" else None)
+    timing = timing_report(samples.t, gap_factor=opts.max_gap_factor)
+    input_meta = _input_meta(meta, display, timing)
+    try:
+        fs = float(cfg.fs) if cfg.fs else estimate_rate(samples.t)
+    except ValueError:
+        fs = None
+    try:
+        report = analyze(samples, cfg, input_meta=input_meta, progress=phase)
+    except ValueError as exc:
+        raise AnalysisFailure(f"{display} {topic}: {exc}; {_need_text(opts, cfg, fs)}") from None
+    _check_tau_max(report, opts, cfg, display, topic)
+    return report
+
+
+def _check_tau_max(report: Mapping[str, Any], opts: Options, cfg: Any, display: str,
+                   topic: str) -> None:
+    if not opts.tau_max:
+        return
+    fs = float(report["sample_rate_hz"])
+    longest = float(report["analysis"]["windows"].get("longest_s") or 0.0)
+    taus = [max(ax["curve"]["tau"], default=0.0) for s in report["sensors"].values()
+            for ax in s["axes"].values()]
+    reached = float(min(taus, default=0.0))
+    if reached * fs < _tau_max_m(opts, fs) - 0.5:
+        raise AnalysisFailure(
+            f"{display} {topic}: record too short for tau up to {opts.tau_max:g} s: the longest "
+            f"static, gap-free window is {longest:.1f} s (largest tau {reached:.1f} s); "
+            f"{_need_text(opts, cfg, fs)}"
+        )
+
+
+def _input_meta(meta: Mapping[str, Any], display: str, timing: Mapping[str, Any]
+                ) -> dict[str, Any]:
+    out = {
+        "file": str(meta.get("path", display)),
+        "name": display,
+        "topic": meta.get("topic", ""),
+        "message_count": int(meta.get("message_count", timing.get("n", 0))),
+        "duration_s": timing.get("duration_s"),
+        "rate_hz": timing.get("rate_hz"),
+        "n_gaps": timing.get("n_gaps", 0),
+        "n_out_of_order": timing.get("n_out_of_order", 0),
+        "lost": list(meta.get("lost") or []),
+        "timing": dict(timing),
+    }
+    for k, v in meta.items():
+        if k not in out and k != "path":
+            out[k] = v
+    return out
+
+
+def _runs(ok: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` runs of True in a boolean vector."""
+    d = np.diff(np.concatenate(([0], ok.astype(np.int8), [0])))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def _analyse_generic(data: Any, opts: Options, display: str) -> dict[str, Any]:
+    """Overlapping Allan deviation of generic CSV columns (``sensors.data``, no Kalibr)."""
+    from allan_ros import allan
+    from allan_ros.analysis import build_report
+    from allan_ros.io import timing_report
+    from allan_ros.streaming import pooled_oavar
+
+    cfg = analysis_config(opts)
+    fs = float(data.rate_hz)
+    t = data.times()
+    timing = timing_report(t, gap_factor=opts.max_gap_factor)
+    # windows: valid rows, split where the time column jumps (never interpolated)
+    ok = np.asarray(data.valid, dtype=bool).copy()
+    cut = np.zeros(ok.size, dtype=bool)
+    if data.t is not None and ok.size > 1:
+        dt = np.diff(t)
+        cut[1:] = ~((dt > 0) & (dt <= opts.max_gap_factor / fs))
+    segments: list[tuple[int, int]] = []
+    for a, b in _runs(ok):
+        starts = [a, *(np.flatnonzero(cut[a + 1:b]) + a + 1).tolist(), b]
+        segments.extend((s, e) for s, e in zip(starts[:-1], starts[1:]) if e - s >= 1)
+    lengths = np.array([e - s for s, e in segments], dtype=np.int64)
+    if lengths.size == 0 or lengths.max() < 3:
+        need = _need_text(replace(opts, detect_static=False), cfg, fs)
+        raise AnalysisFailure(f"{display}: record too short: longest run of valid samples "
+                              f"{int(lengths.max(initial=0))}; {need}")
+    values = data.data
+    col = values[:, 0] if values.shape[1] == 1 else values
+    try:
+        if len(segments) == 1 and segments[0] == (0, len(data)):
+            res = allan.oadev(col, fs, taus=opts.taus, confidence=opts.confidence)
+        else:
+            m = allan.tau_grid(int(lengths.max()), fs, opts.taus, kind="oadev")
+            sumsq, count, n_used = pooled_oavar(col, fs, m, segments)
+            keep = count > 0
+            res = allan.oadev_from_sums(fs, m[keep], sumsq[keep], count[keep],
+                                        n_samples=int(n_used), confidence=opts.confidence)
+        windows = {"count": len(segments), "samples_used": int(lengths.sum()),
+                   "static_time_s": float(lengths.sum()) / fs,
+                   "longest_s": float(lengths.max()) / fs, "samples_total": len(data)}
+        meta = {"path": data.path, "storage": "csv", "topic": "data", "msgtype": "csv",
+                "message_count": len(data), "columns": list(data.names),
+                "lost": _masked_note(data)}
+        report = build_report({"data": res}, config=cfg, windows=windows,
+                              input_meta=_input_meta(meta, display, timing))
+    except ValueError as exc:
+        raise AnalysisFailure(f"{display}: {exc}") from None
+    report["analysis"]["method"] = ("overlapping Allan deviation of the integrated data, pooled "
+                                    "over valid, gap-free runs (NIST SP 1065 eq. 14); IEEE Std "
+                                    "952 model fit")
+    _check_tau_max(report, replace(opts, detect_static=False), cfg, display, "")
+    return report
+
+
+def _masked_note(data: Any) -> list[str]:
+    n = data.n_invalid
+    if not n:
+        return []
+    first = int(np.argmin(data.valid)) + 1
+    return [f"{n} CSV rows with NaN/empty cells masked (first: data row {first}); windows are "
+            f"split there, nothing is interpolated"]
+
+
+def _read(path: Path, opts: Options, progress: Any | None
+          ) -> tuple[dict[str, tuple[Any, dict[str, Any]]], Any | None, list[tuple[str, str]]]:
+    """Read the input: (per-topic samples+meta, generic CsvData or None, [(topic, error)])."""
+    from allan_ros.io import (
+        ALL_IMU_TOPICS,
+        IMU_TYPE,
+        InputError,
+        _sniff,
+        list_topics,
+        read_bag,
+        read_csv,
+    )
+
+    kind = _sniff(path)
+    if kind == "csv":
+        data = read_csv(path, columns=opts.columns, delimiter=opts.delimiter, rate_hz=opts.rate,
+                        gyro_unit=opts.gyro_unit, accel_unit=opts.accel_unit,
+                        time_unit=opts.time_unit)
+        if not data.has_imu:
+            if any(n in data.names for n in ("gx", "gy", "gz", "ax", "ay", "az")):
+                raise InputError(f"{path}: incomplete IMU columns ({', '.join(data.names)}); "
+                                 "map all of t,gx,gy,gz,ax,ay,az with --columns")
+            return {}, data, []
+        samples = data.to_imu(drop_invalid=True)
+        if len(samples) == 0:
+            raise InputError(f"{path}: no valid rows (every row has a NaN or empty cell)")
+        meta = {"path": str(path), "storage": "csv", "topic": "csv", "msgtype": "csv",
+                "message_count": len(samples), "rows": len(data), "n_masked_rows": data.n_invalid,
+                "columns": list(data.names), "time_base": "csv", "lost": _masked_note(data)}
+        return {"csv": (samples, meta)}, None, []
+    topic: Any = None if opts.topics is None else list(opts.topics)
+    errors: list[tuple[str, str]] = []
+    if opts.topics == (ALL_IMU_TOPICS,):
+        listing = list_topics(path)
+        imu = sorted(t for t, (ty, _n) in listing.items() if ty == IMU_TYPE)
+        empty = [t for t in imu if listing[t][1] == 0]
+        errors = [(t, f"{path}: topic {t!r} is empty (0 messages)") for t in empty]
+        topic = [t for t in imu if t not in empty]
+        if not topic:
+            if errors:
+                return {}, None, errors
+            topic = ALL_IMU_TOPICS  # let the reader say there is none
+    cb = progress.callback if progress is not None else None
+    got = read_bag(path, topic=topic, time_base=opts.time_base, progress=cb)
+    for t, (s, _m) in list(got.items()):
+        if len(s) == 0:
+            errors.append((t, f"{path}: topic {t!r} has no readable messages"))
+            del got[t]
+    return got, None, errors
+
+
+def process_input(path: str | os.PathLike[str], out_dir: str | os.PathLike[str],
+                  opts: Options, display: str | None = None, *,
+                  interactive: bool = False) -> Outcome:
+    """Read, analyse and write one input (the worker of a batch; picklable arguments).
+
+    Parameters
+    ----------
+    path : path-like
+        The recording.
+    out_dir : path-like
+        Directory for its outputs (created).
+    opts : Options
+    display : str, optional
+        Name of the input in messages and the summary (default: the path).
+    interactive : bool
+        Draw the progress bar (main process only).
+
+    Returns
+    -------
+    Outcome
+        Never raises for bad input: the errors are in ``code``/``messages``/``rows``.
+    """
+    from allan_ros.io import InputError
+    from allan_ros.progress import Progress
+    from allan_ros.report import safe_name, write_outputs
+
+    p = Path(path)
+    display = display or str(p)
+    res = Outcome()
+    show = False
+    if interactive and opts.progress != "never":
+        big = _size(p) >= PROGRESS_MIN_BYTES
+        show = opts.progress == "always" or (sys.stderr.isatty() and big)
+    progress = Progress(0, f"reading {p.name}", enabled=show) if show else None
+    try:
+        per_topic, generic, errors = _read(p, opts, progress)
+    except (InputError, ValueError, OSError) as exc:
+        res.fail(EXIT_USAGE, display, ", ".join(opts.topics or ()), _one_line(exc))
+        return res
+    if progress is not None:
+        progress.update(progress.total)
+    for t, msg in errors:
+        res.fail(EXIT_USAGE, display, t, msg)
+
+    def phase_for(topic: str) -> Callable[[str], None]:
+        def phase(text: str) -> None:
+            if show:
+                sys.stderr.write(f"{topic}: {text} ...\n")
+        return phase
+
+    jobs: list[tuple[str, Callable[[], dict[str, Any]]]] = []
+    if generic is not None:
+        jobs.append(("data", lambda: _analyse_generic(generic, opts, display)))
+    for topic, (samples, meta) in per_topic.items():
+        jobs.append((topic, functools.partial(_analyse_imu, samples, meta, opts, display,
+                                              phase_for(topic))))
+    prefixes: list[str] = []
+    multi = len(per_topic) > 1 or (opts.topics is not None and len(opts.topics) > 1) \
+        or opts.topics == ("*",)
+    for topic, run in jobs:
+        prefix = ""
+        if multi and generic is None:
+            base = safe_name(topic)
+            prefix, k = base, 2
+            while prefix in prefixes:
+                prefix, k = f"{base}_{k}", k + 1
+            prefixes.append(prefix)
+        shown_topic = "" if topic == "csv" else topic
+        try:
+            report = run()
+        except AnalysisFailure as exc:
+            res.fail(EXIT_FAILURE, display, shown_topic, str(exc))
+            continue
+        except Exception as exc:  # an unexpected failure must not stop a batch
+            res.fail(EXIT_FAILURE, display, shown_topic,
+                     f"{display} {shown_topic}: unexpected {type(exc).__name__}: "
+                     f"{_one_line(exc)}")
+            continue
+        if not opts.quiet:
+            res.messages.extend(_notes(report, display, shown_topic))
+        try:
+            written = write_outputs(report, out_dir, prefix=prefix, plot=opts.plot)
+        except (OSError, ValueError) as exc:
+            res.fail(EXIT_USAGE, display, shown_topic, f"cannot write outputs: {_one_line(exc)}")
+            continue
+        if opts.plot and "allan.png" not in written:
+            res.missing_plot = True
+        res.rows.append(summary_row(report, display, shown_topic))
+        if opts.json:
+            res.reports.append(report)
+        elif not opts.quiet:
+            res.messages.append(f"{display} {shown_topic}: wrote "
+                                + ", ".join(str(v) for v in written.values()))
+    return res
+
+
+def _size(p: Path) -> int:
+    try:
+        if p.is_dir():
+            return sum(f.stat().st_size for f in p.iterdir() if f.is_file())
+        return p.stat().st_size
+    except OSError:
+        return 0
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc) or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}"
+    # the library names its keyword arguments; the user knows the flags
+    text = text.replace("give the sample rate (rate_hz)", "give the sample rate with --rate HZ")
+    return " ".join(text.split())
+
+
+def _notes(report: Mapping[str, Any], display: str, topic: str) -> list[str]:
+    """Warnings for stderr: lost data, gaps, out-of-order stamps."""
+    inp = report.get("input", {})
+    timing = inp.get("timing", {})
+    where = f"{display} {topic}".strip()
+    out = [f"{PROG}: warning: {where}: lost data: {note}" for note in inp.get("lost") or []]
+    if timing.get("n_gaps"):
+        out.append(f"{PROG}: note: {where}: {timing['n_gaps']} gap(s) in the stamps; windows "
+                   "are split there (no interpolation)")
+    if timing.get("n_out_of_order"):
+        out.append(f"{PROG}: note: {where}: {timing['n_out_of_order']} out-of-order stamp(s)")
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# summary
+
+
+def _cell(v: Any) -> str:
+    if v is None or v == "":
+        return ""
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return ""
+        return f"{v:.4g}" if 1e-2 <= abs(v) < 1e5 else f"{v:.3e}"
+    return str(v)
+
+
+def summary_csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    """``summary.csv`` text (full float precision)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(SUMMARY_FIELDS)
+    for r in rows:
+        w.writerow(["" if r.get(k) is None else (repr(r[k]) if isinstance(r[k], float)
+                                                  else r[k]) for k in SUMMARY_FIELDS])
+    return buf.getvalue()
+
+
+def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The summary as an aligned text table (N, B, K in SI units as in summary.csv)."""
+    cells = [list(_SHORT)] + [[_cell(r.get(k)) for k in SUMMARY_FIELDS] for r in rows]
+    widths = [max(len(c[i]) for c in cells) for i in range(len(_SHORT) - 1)]
+    lines = []
+    for c in cells:
+        lines.append("  ".join(x.ljust(w) for x, w in zip(c, widths)) + "  " + c[-1])
+    lines.append("units: N gyro rad/s/sqrt(Hz), accel m/s^2/sqrt(Hz); B rad/s; K gyro "
+                 "rad/s^2/sqrt(Hz), accel m/s^3/sqrt(Hz)")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
+# main
+
+
+def _err(text: str) -> None:
+    print(text, file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; says plainly that the executable is not implemented yet."""
-    parser = argparse.ArgumentParser(
-        prog="allan_offline", description="not implemented yet (issue 5)"
-    )
-    parser.parse_known_args(argv)
-    print("allan_offline: not implemented yet (issue 5)", file=sys.stderr)
-    return 1
+    """Run ``allan_offline``; returns the exit code (0 ok, 1 analysis failure, 2 usage/input)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        opts = options_from_args(args)
+    except UsageError as exc:
+        _err(f"{PROG}: error: {exc}")
+        return EXIT_USAGE
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0) if isinstance(exc.code, int) else EXIT_USAGE
 
+    from allan_ros.plot import MISSING_MATPLOTLIB
+    from allan_ros.report import atomic_write_text, report_json, safe_join
+
+    out_root = Path(args.out)
+    try:
+        out_root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _err(f"{PROG}: error: cannot create the output directory: {_one_line(exc)}")
+        return EXIT_USAGE
+    paths, batch = expand_inputs(args.inputs, exclude=out_root)
+    names = input_names(paths) if batch else [""]
+    displays = [str(p) for p in paths]
+    outcomes: list[Outcome] = []
+    if not batch:
+        outcomes.append(process_input(paths[0], out_root, opts, displays[0], interactive=True))
+    else:
+        jobs = args.jobs or max(1, min(os.cpu_count() or 1, len(paths)))
+        try:
+            dirs = [safe_join(out_root, n) for n in names]
+        except ValueError as exc:
+            _err(f"{PROG}: error: {exc}")
+            return EXIT_USAGE
+        if jobs == 1:
+            for p, d, disp in zip(paths, dirs, displays):
+                outcomes.append(process_input(p, d, opts, disp))
+                _flush(outcomes[-1], opts)
+        else:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                futs = [pool.submit(process_input, p, d, opts, disp)
+                        for p, d, disp in zip(paths, dirs, displays)]
+                for fut, disp in zip(futs, displays):
+                    try:
+                        outcomes.append(fut.result())
+                    except Exception as exc:  # a crashed worker process
+                        o = Outcome()
+                        o.fail(EXIT_FAILURE, disp, "", f"{disp}: worker failed: "
+                                                       f"{_one_line(exc)}")
+                        outcomes.append(o)
+                    _flush(outcomes[-1], opts)
+    if not batch:
+        _flush(outcomes[0], opts)
+    rows = [r for o in outcomes for r in o.rows]
+    code = max((o.code for o in outcomes), default=EXIT_OK)
+    if any(o.missing_plot for o in outcomes):
+        _err(MISSING_MATPLOTLIB)
+    try:
+        atomic_write_text(safe_join(out_root, "summary.csv"), summary_csv(rows))
+    except (OSError, ValueError) as exc:
+        _err(f"{PROG}: error: cannot write summary.csv: {_one_line(exc)}")
+        code = max(code, EXIT_USAGE)
+    if opts.json:
+        reports = [r for o in outcomes for r in o.reports]
+        if not batch and len(reports) == 1 and len(rows) == 1:
+            sys.stdout.write(report_json(reports[0]))
+        else:
+            doc = {"schema": 1, "summary": rows, "reports": reports}
+            sys.stdout.write(report_json(doc))
+        if not opts.quiet:
+            _err(format_table(rows))
+    else:
+        print(format_table(rows))
+    sys.stdout.flush()
+    return code
+
+
+def _flush(outcome: Outcome, opts: Options) -> None:
+    for m in outcome.messages:
+        _err(m)
+    outcome.messages = []
+
+
+__all__ = [
+    "EXIT_FAILURE",
+    "EXIT_OK",
+    "EXIT_USAGE",
+    "SUMMARY_FIELDS",
+    "Options",
+    "build_parser",
+    "expand_inputs",
+    "format_table",
+    "input_names",
+    "main",
+    "process_input",
+    "summary_csv",
+    "summary_row",
+]
 
 if __name__ == "__main__":
     sys.exit(main())

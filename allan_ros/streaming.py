@@ -356,8 +356,9 @@ def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
         Windows ``[start, stop)`` of sample indices (e.g. from
         :func:`allan_ros.segments.static_segments`).
     sums : callable, optional
-        ``sums(x, m) -> (S, count)`` with the contract of :func:`allan_ros.allan.oavar_sums`
-        (default), e.g. ``allan_ros.fast.oavar_sums_fast`` for many ``m``.
+        ``sums(x, m) -> (S, count)`` with the contract of :func:`allan_ros.allan.oavar_sums`;
+        default :func:`allan_ros.allan.oavar_sums_auto` (direct for few ``m``, the FFT engine
+        of :mod:`allan_ros.fast` for many).
 
     Returns
     -------
@@ -378,7 +379,7 @@ def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
     if ma.ndim != 1 or ma.size == 0 or not np.all(np.round(ma) == ma) or np.any(ma < 1):
         raise ValueError("m must be a non-empty 1-D array of integer averaging factors >= 1")
     mi = ma.astype(np.int64)
-    fn = allan.oavar_sums if sums is None else sums
+    fn = allan.oavar_sums_auto if sums is None else sums
     total = np.zeros((mi.size, a2.shape[1]))
     count = np.zeros(mi.size, dtype=np.int64)
     n_samples = 0

@@ -19,6 +19,7 @@ import numpy as np
 
 from allan_ros.analysis import AnalysisConfig, build_report
 from allan_ros.lsm9ds1 import DriverConfig, LSM9DS1Driver, SimulatedLSM9DS1
+from allan_ros.progress import Progress
 from allan_ros.report import kalibr_yaml, write_outputs
 from allan_ros.streaming import StreamingAnalyzer, StreamingConfig
 from allan_ros.synth import NoiseSpec
@@ -28,29 +29,6 @@ GYRO_TRUTH = NoiseSpec(white=5.0e-4, bias_instability=5.0e-5, random_walk=2.0e-6
 ACCEL_TRUTH = NoiseSpec(white=2.0e-3, bias_instability=2.0e-4, random_walk=2.0e-5)
 _TRUTH_KEYS = {"white_noise": "white", "bias_instability": "bias_instability",
                "random_walk": "random_walk"}
-
-
-class Progress:
-    """A one-line progress bar on stderr (quiet when not a TTY unless forced)."""
-
-    def __init__(self, total: float, label: str, enabled: bool = True) -> None:
-        self.total, self.label, self.enabled = total, label, enabled
-        self._last = -1.0
-        self._t0 = time.perf_counter()
-
-    def update(self, done: float) -> None:
-        if not self.enabled:
-            return
-        frac = min(1.0, done / self.total) if self.total > 0 else 1.0
-        if frac - self._last < 0.02 and frac < 1.0:
-            return
-        self._last = frac
-        bar = "#" * int(30 * frac)
-        elapsed = time.perf_counter() - self._t0
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f} %  {elapsed:6.1f} s")
-        if frac >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 def simulate(duration_s: float, odr_hz: float, seed: int, *, read_period_s: float = 0.2,

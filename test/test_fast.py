@@ -1,0 +1,241 @@
+"""Tests of allan_ros.fast: FFT-cost overlapping Allan sums against a direct reference.
+
+The reference is an independent direct loop over m (written here, not allan.oavar_sums). To make
+the reference itself exact, the test data are put on a dyadic grid: rate samples are multiples
+of 2^-q and small enough that every partial sum (the angle) and every second difference
+x[j+2m] - 2 x[j+m] + x[j] is exact in float64; the only rounding of the reference is then the
+final sum of squares (relative error ~ log2(N) u).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from allan_ros.fast import _fast_impl, _plan, oavar_sums_fast
+
+REL = 1e-9
+
+
+def direct_reference(x: np.ndarray, ms: np.ndarray) -> np.ndarray:
+    """sum_j (x[j+2m] - 2 x[j+m] + x[j])^2 for every m, by a plain loop (axis 0)."""
+    n = x.shape[0]
+    cols = x.reshape(n, -1).T.copy()  # contiguous columns: pairwise summation in np.sum
+    out = np.empty((ms.size, cols.shape[0]))
+    for i, m in enumerate(ms.tolist()):
+        d = cols[:, 2 * m :] - 2.0 * cols[:, m : n - m] + cols[:, : n - 2 * m]
+        out[i] = np.sum(d * d, axis=1)
+    return out.reshape((ms.size,) + x.shape[1:])
+
+
+def dyadic_angle(rate: np.ndarray, q: int = 20) -> np.ndarray:
+    """Quantise rate to multiples of 2^-q and integrate exactly (asserts exactness)."""
+    r = np.round(rate * 2.0**q) / 2.0**q
+    x = np.cumsum(r, axis=0)
+    assert np.max(np.abs(x)) < 2.0 ** (50 - q), "angle too large for exact dyadic integration"
+    return x
+
+
+def make(kind: str, n: int, cols: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    w = rng.standard_normal((n, cols))
+    if kind == "white":  # white rate noise (angle random walk)
+        rate = w
+    elif kind == "white_bias":  # large bias: 1e4 x the noise
+        rate = 1e4 + w
+    elif kind == "flicker":  # 1/f rate noise approximated by a bank of first-order filters
+        rate = np.zeros((n, cols))
+        for tc in np.logspace(0.5, np.log10(n), 6):
+            phi = np.exp(-1.0 / tc)
+            rate += lfilter(
+                [np.sqrt(1 - phi * phi)], [1.0, -phi], rng.standard_normal((n, cols)), axis=0
+            )
+        rate += 0.05 * w
+    elif kind == "random_walk":  # rate random walk plus a little white noise
+        rate = np.cumsum(w, axis=0) * 0.02 + 0.5 * rng.standard_normal((n, cols))
+    elif kind == "ramp":  # rate ramp, bias and white noise
+        t = np.arange(n, dtype=np.float64)[:, None]
+        rate = 3e3 + 1e-2 * t + w
+    elif kind == "quantization":  # white angle noise: x itself white
+        return np.round(w * 2.0**20) / 2.0**20
+    else:
+        raise AssertionError(kind)
+    return dyadic_angle(rate)
+
+
+def check_all_m(x: np.ndarray, ms: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    n = x.shape[0]
+    if ms is None:
+        ms = np.arange(1, (n - 1) // 2 + 1)
+    s, count = oavar_sums_fast(x, ms)
+    ref = direct_reference(x, ms)
+    assert s.shape == ref.shape
+    np.testing.assert_array_equal(count, n - 2 * ms)
+    assert count.dtype == np.int64
+    rel = np.abs(s - ref) / np.abs(ref)
+    worst = rel.max(axis=-1) if rel.ndim > 1 else rel
+    assert np.all(rel <= REL), f"max rel err {rel.max():.3g} at m={ms[np.argmax(worst)]}"
+    return s, ref
+
+
+@pytest.mark.parametrize(
+    "kind,n,seed",
+    [
+        ("white", 3001, 1),
+        ("white", 100_000, 2),
+        ("white_bias", 20_000, 3),
+        ("flicker", 20_000, 4),
+        ("random_walk", 20_000, 5),
+        ("ramp", 12_000, 6),
+        ("quantization", 20_000, 7),
+    ],
+)
+def test_every_m_matches_direct(kind: str, n: int, seed: int) -> None:
+    x = make(kind, n, 1, seed)[:, 0]
+    check_all_m(x)
+
+
+def test_multicolumn_and_column_independence() -> None:
+    x = np.concatenate([make("white", 8000, 2, 11), make("random_walk", 8000, 1, 12)], axis=1)
+    s, _ = check_all_m(x)
+    assert s.shape == (3999, 3)
+    # each column equals the 1-D result of that column
+    ms = np.arange(1, 4000)
+    for k in range(3):
+        sk, _ = oavar_sums_fast(x[:, k], ms)
+        np.testing.assert_allclose(s[:, k], sk, rtol=1e-12)
+
+
+def test_bound_is_valid_for_the_raw_fast_result() -> None:
+    """Without the fallback, |fast - exact| <= bound at every m, and the bound is not vacuous."""
+    for kind, seed in [("white", 21), ("flicker", 22), ("random_walk", 23), ("white_bias", 24)]:
+        x = make(kind, 30_000, 1, seed)
+        ms = np.arange(1, 15_000)
+        s, _, bound, direct, _ = _fast_impl(x, ms, fallback=False, force="fast")
+        assert not direct.any()
+        ref = direct_reference(x, ms)
+        err = np.abs(s - ref)
+        assert np.all(err <= bound), f"{kind}: bound violated at m={ms[np.argmax(err - bound)]}"
+        ok = bound <= 1e-10 * s
+        # the fast path is accepted at most averaging factors (fallback only where needed)
+        assert ok.mean() > 0.8, f"{kind}: fast result accepted at only {ok.mean():.2%} of m"
+
+
+def test_fallback_used_where_bound_fails() -> None:
+    # pure rate random walk: at short m the second differences are tiny against the angle
+    rng = np.random.default_rng(31)
+    n = 6000
+    x = dyadic_angle(np.cumsum(rng.standard_normal((n, 1)), axis=0) * 0.01)
+    ms = np.arange(1, (n - 1) // 2 + 1)
+    s, _, _, direct, _ = _fast_impl(x, ms)
+    ref = direct_reference(x, ms)
+    assert np.all(np.abs(s - ref) <= REL * ref)
+    assert direct.any()
+
+
+def test_dense_grid_unsorted_duplicates_and_1d_shapes() -> None:
+    x = make("flicker", 50_000, 2, 41)
+    ms = np.unique(np.round(np.logspace(0, np.log10(24_999), 300)).astype(np.int64))
+    ms_shuffled = np.concatenate([ms[::-1], ms[:5]])
+    s, count = oavar_sums_fast(x, ms_shuffled)
+    ref = direct_reference(x, ms_shuffled)
+    assert s.shape == (ms_shuffled.size, 2)
+    assert np.all(np.abs(s - ref) <= REL * ref)
+    np.testing.assert_array_equal(count, 50_000 - 2 * ms_shuffled)
+    s1, c1 = oavar_sums_fast(x[:, 0], ms)
+    assert s1.shape == (ms.size,) and c1.shape == (ms.size,)
+
+
+@pytest.mark.parametrize("n", [3, 4, 5, 6, 7, 33, 64, 65, 129, 257])
+def test_small_n_every_m(n: int) -> None:
+    x = make("white", n, 2, n)
+    check_all_m(x)
+    check_all_m(x[:, 0])
+
+
+def test_m_max_and_m_one() -> None:
+    x = make("random_walk", 10_001, 1, 51)[:, 0]
+    for ms in (np.array([1]), np.array([5000]), np.array([1, 5000]), np.array([4999, 2, 1])):
+        check_all_m(x, ms)
+
+
+def test_band_plan_covers_each_m_once() -> None:
+    for n in (3, 100, 5000, 10**6, 4_300_000):
+        ms = np.arange(1, (n - 1) // 2 + 1)
+        bands = _plan(n, ms)
+        got = np.concatenate([b for b, _ in bands])
+        np.testing.assert_array_equal(got, ms)
+        for b, big_k in bands:
+            if big_k:
+                assert big_k >= 8 * b[-1] and 3 * big_k <= n
+
+
+def test_pure_line_and_constant_give_zero() -> None:
+    n = 1000
+    x = np.arange(n, dtype=np.float64) * 0.25 + 7.0
+    s, _ = oavar_sums_fast(x, np.arange(1, 500))
+    np.testing.assert_array_equal(s, 0.0)
+    s, _ = oavar_sums_fast(np.full((n, 2), 3.5), np.array([1, 10, 499]))
+    np.testing.assert_array_equal(s, 0.0)
+
+
+def test_integer_input_and_integer_valued_float_m() -> None:
+    rng = np.random.default_rng(61)
+    x = np.cumsum(rng.integers(-5, 6, size=4000))
+    ms = np.array([1.0, 7.0, 1999.0])
+    s, count = oavar_sums_fast(x, ms)
+    ref = direct_reference(x.astype(np.float64), ms.astype(np.int64))
+    assert np.all(np.abs(s - ref) <= REL * ref)
+    assert count.dtype == np.int64
+
+
+def test_empty_m() -> None:
+    s, count = oavar_sums_fast(np.zeros((10, 3)), np.array([], dtype=np.int64))
+    assert s.shape == (0, 3) and count.shape == (0,)
+
+
+@pytest.mark.parametrize(
+    "x,m",
+    [
+        (np.zeros(10), np.array([0])),
+        (np.zeros(10), np.array([-1])),
+        (np.zeros(10), np.array([5])),  # N - 2m = 0
+        (np.zeros(2), np.array([1])),
+        (np.zeros(10), np.array([1.5])),
+        (np.zeros(10), np.array([[1]])),
+        (np.zeros((10, 2, 2)), np.array([1])),
+        (np.array([0.0, np.nan, 1.0, 2.0, 3.0]), np.array([1])),
+        (np.array([0.0, np.inf, 1.0, 2.0, 3.0]), np.array([1])),
+        (np.array(["a", "b", "c"]), np.array([1])),
+        (np.zeros((10, 0)), np.array([1])),
+    ],
+)
+def test_bad_arguments(x: np.ndarray, m: np.ndarray) -> None:
+    with pytest.raises(ValueError):
+        oavar_sums_fast(x, m)
+
+
+def test_oadev_all_taus_uses_the_fast_engine_and_matches_direct(monkeypatch) -> None:
+    """allan.oadev(taus='all') goes through oavar_sums_fast and equals the direct loop."""
+    from allan_ros import allan, fast
+
+    rng = np.random.default_rng(11)
+    y = rng.standard_normal((4001, 2)) + 50.0  # with a large bias
+    calls = []
+    real = fast.oavar_sums_fast
+
+    def spy(x, m):
+        calls.append(len(m))
+        return real(x, m)
+
+    monkeypatch.setattr(fast, "oavar_sums_fast", spy)
+    r = allan.oadev(y, 10.0, taus="all")
+    assert calls and calls[0] == r.m.size >= allan.FAST_MIN_TAUS
+    x = np.vstack([np.zeros((1, 2)), np.cumsum(y - y.mean(axis=0), axis=0) / 10.0])
+    s, c = allan.oavar_sums(x, r.m)
+    direct = np.sqrt(s / (2 * r.tau[:, None] ** 2 * c[:, None]))
+    np.testing.assert_allclose(r.dev, direct, rtol=1e-9)
+    calls.clear()
+    allan.oadev(y, 10.0, taus="octave")  # few taus: the direct loop
+    assert not calls
