@@ -77,6 +77,7 @@ IEEE Std 952-1997, Annex C. N. J. Higham, "Accuracy and Stability of Numerical A
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -96,7 +97,12 @@ _BETA = 8  # block length K = _BETA * m_hi
 _BASE = 32  # base block of the head divide and conquer
 _CS_BLOCK = 32  # block of the multi-level prefix sum
 _DOT_BLOCK = 128  # block of the blocked dot products
-_BATCH = 1 << 17  # elements per batch of blocks (cache-resident)
+_BATCH = 1 << 18  # elements per batch of blocks
+_BASIS_CACHE_MAX = 1 << 21  # longest cached line basis (samples)
+_AC_BLOCK = 1 << 15  # block of the two-level autocorrelation (samples)
+_AC_MIN = 1 << 18  # records longer than this use it
+_DT_CHUNK = 1 << 16  # chunk of the detrending of long rows
+_LEVEL = 32  # cross spectra summed sequentially per level
 _GROUP = 1 << 23  # elements per group of columns processed together
 # rough costs in ns per element (measured on the 2-core development machine)
 _NS_DIRECT = 9.0
@@ -171,9 +177,85 @@ def _direct_rows(xr: np.ndarray, m: int) -> np.ndarray:
     return out
 
 
-def _detrend_rows(z: np.ndarray) -> np.ndarray:
+def _make_basis(n: int) -> tuple[np.ndarray, np.ndarray, float]:
+    j = np.arange(n, dtype=np.float64)
+    basis = np.empty((2, n))  # contiguous rows: the fast BLAS path for the moments
+    basis[0] = 1.0
+    np.subtract(j, 0.5 * (n - 1), out=basis[1])
+    j.flags.writeable = False
+    basis.flags.writeable = False
+    return j, basis, float(basis[1] @ basis[1])
+
+
+_cached_basis = functools.lru_cache(maxsize=16)(_make_basis)
+
+
+def _line_basis(n: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """``j = 0..n-1``, rows ``[1, j - (n-1)/2]`` and ``sum (j - (n-1)/2)^2``; cached when small
+    (the blocks of a band all have the same length; fresh large arrays cost page faults)."""
+    return _cached_basis(n) if n <= _BASIS_CACHE_MAX else _make_basis(n)
+
+
+def _quantised_line(
+    mean: np.ndarray, slope: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Line ``kaq + kbq j`` close to ``mean + slope (j - (n-1)/2)``, every value of which is
+    exactly representable for ``0 <= j < n`` (integer multiples of a power of two ``q``)."""
+    a = mean - slope * (0.5 * (n - 1))
+    lmax = np.abs(a) + np.abs(slope) * (n - 1)
+    ok = lmax > 1e-250
+    expo = np.frexp(np.where(ok, lmax, 1.0))[1] - 50
+    q = np.ldexp(1.0, expo)
+    # (kb q) j is exact (|kb j| < 2^51 scaled by a power of two), and so is + ka q
+    kbq = np.where(ok, np.round(slope / q), 0.0) * q
+    kaq = np.where(ok, np.round(a / q), 0.0) * q
+    return kaq, kbq, q, lmax, ok
+
+
+def _detrend_rows_chunked(z: np.ndarray) -> np.ndarray:
+    """:func:`_detrend_rows` for long rows, in cache-sized chunks (no row-length scratch)."""
+    r, n = z.shape
+    c = _DT_CHUNK
+    t, _, _ = _line_basis(c)
+    tmp = np.empty((r, c))
+    jsum = 0.5 * n * (n - 1)
+    sjj = n * (n * n - 1.0) / 12.0
+    d_acc = np.zeros(r)
+    for _ in range(2):
+        s0 = np.zeros(r)
+        s1 = np.zeros(r)
+        for a in range(0, n, c):
+            w = min(c, n - a)
+            zc = z[:, a : a + w]
+            cs = zc.sum(axis=1)
+            s0 += cs
+            s1 += a * cs
+            for i in range(r):  # 1-D dot: the fast BLAS path (a strided 2-D @ is not)
+                s1[i] += np.dot(zc[i], t[:w])
+        mean = s0 / n
+        kaq, kbq, q, lmax, ok = _quantised_line(mean, (s1 - mean * jsum) / sjj, n)
+        if not np.any(ok):
+            break
+        e = np.zeros(r)
+        for a in range(0, n, c):
+            w = min(c, n - a)
+            ln = tmp[:, :w]
+            np.multiply(kbq[:, None], t[None, :w], out=ln)
+            ln += (kaq + kbq * a)[:, None]  # kb (a + t) q: exact integers times q
+            zc = z[:, a : a + w]
+            zc -= ln
+            e += np.einsum("ij,ij->i", zc, zc)
+        d_acc += e
+        resid = n * ((q * n) ** 2 + 16.0 * (_U * lmax) ** 2)
+        if not np.any(resid > 1e-6 * e):
+            break
+    return 72.0 * _U * _U * d_acc
+
+
+def _detrend_rows(z: np.ndarray, tmp: np.ndarray | None = None) -> np.ndarray:
     """Remove a straight line from every row of ``z`` in place, exactly representably.
 
+    ``tmp`` is an optional scratch array of the shape of ``z`` (avoids a large allocation).
     Returns ``D`` (r,): the squared rounding of the subtraction enters the Allan sum bound as
     ``sum_j e_j^2 <= D`` for the second differences ``e`` of the rounding errors.
     """
@@ -181,24 +263,18 @@ def _detrend_rows(z: np.ndarray) -> np.ndarray:
     d_acc = np.zeros(r)
     if n < 2:
         return d_acc
-    j = np.arange(n, dtype=np.float64)
-    jc = j - 0.5 * (n - 1)
-    sjj = float(jc @ jc)
+    if n > _BASIS_CACHE_MAX:
+        return _detrend_rows_chunked(z)
+    j, basis, sjj = _line_basis(n)
+    line = np.empty_like(z) if tmp is None else tmp
     for _ in range(2):
-        mean = z.mean(axis=1)
-        slope = (z @ jc) / sjj
-        a = mean - slope * (0.5 * (n - 1))
-        lmax = np.abs(a) + np.abs(slope) * (n - 1)
-        ok = lmax > 1e-250
+        # (r, 2): sum and centred first moment, one pass
+        mom = (basis @ z[0])[None, :] if r == 1 else (basis @ z.T).T
+        kaq, kbq, q, lmax, ok = _quantised_line(mom[:, 0] / n, mom[:, 1] / sjj, n)
         if not np.any(ok):
             break
-        expo = np.frexp(np.where(ok, lmax, 1.0))[1] - 50
-        q = np.ldexp(1.0, expo)
-        ka = np.where(ok, np.round(a / q), 0.0)
-        kb = np.where(ok, np.round(slope / q), 0.0)
-        line = kb[:, None] * j  # exact: |kb j| < 2^51
-        line += ka[:, None]  # exact integers < 2^52
-        line *= q[:, None]  # exact: power of two
+        np.multiply(kbq[:, None], j[None, :], out=line)
+        line += kaq[:, None]
         z -= line
         e = np.einsum("ij,ij->i", z, z)
         d_acc += e
@@ -348,6 +424,58 @@ def _det_bound(s: np.ndarray, d: np.ndarray) -> np.ndarray:
     return 2.0 * np.sqrt(sp * d[:, None]) + d[:, None]
 
 
+def _autocorr_blocked(z: np.ndarray, lmax: int) -> np.ndarray:
+    """Autocorrelation ``R(L) = sum_i z_i z_{i+L}``, ``L = 0..lmax``, of a long record ``z``.
+
+    A two-level (cache-friendly) form of the zero-padded FFT autocorrelation: ``z`` is cut into
+    ``P`` blocks ``z_p`` of ``B = _AC_BLOCK`` samples with spectra ``F_p = F_{2B}(z_p)``; the
+    block cross spectra at offset ``d``, ``X_d = sum_p conj(F_p) F_{p+d}``, are one
+    autocorrelation along ``p`` per frequency (an FFT of length ``>= 2P - 1`` over the blocks);
+    then ``R(dB + t) = x_d[t] + x_{d+1}[B + t]`` (``t in [0, B)``) with ``x_d`` the inverse
+    transform of ``X_d`` (no wrap-around at either level). This is the 2-D form of one FFT
+    correlation of length ``2B * npad``, with the same error behaviour.
+    """
+    n = z.size
+    bsz = _AC_BLOCK
+    pb = -(-n // bsz)
+    npad = sfft.next_fast_len(2 * pb - 1)
+    workers = _workers()
+    zb = np.zeros((pb, bsz))
+    zb.reshape(-1)[:n] = z
+    f = sfft.rfft(zb, 2 * bsz, axis=1, workers=workers)  # (P, B + 1)
+    del zb
+    width = max(1, (1 << 20) // npad)
+    for c0 in range(0, bsz + 1, width):
+        c1 = min(bsz + 1, c0 + width)
+        g = sfft.fft(f[:, c0:c1], npad, axis=0, workers=workers)
+        a = np.square(g.real)
+        a += np.square(g.imag)
+        del g
+        xx = sfft.rfft(a, axis=0, workers=workers)[:pb]  # conj(X_d) * npad
+        del a
+        np.conjugate(xx, out=xx)
+        xx /= npad
+        f[:, c0:c1] = xx
+        del xx
+    dmax = min(pb - 1, lmax // bsz)
+    rr = np.empty((dmax + 1) * bsz)
+    step = max(1, (1 << 20) // (2 * bsz))
+    prev = sfft.irfft(f[0], 2 * bsz, workers=workers)
+    for d0 in range(1, dmax + 2, step):
+        d1 = min(dmax + 2, d0 + step, pb)
+        blk = (
+            sfft.irfft(f[d0:d1], 2 * bsz, axis=1, workers=workers)
+            if d1 > d0
+            else np.zeros((0, 2 * bsz))
+        )
+        for i in range(d0, min(dmax + 2, d0 + step)):
+            nxt = blk[i - d0, bsz:] if i < d1 else 0.0
+            rr[(i - 1) * bsz : i * bsz] = prev[:bsz] + nxt
+            if i < d1:
+                prev = blk[i - d0]
+    return rr[: lmax + 1]
+
+
 def _whole_form(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sums over ``j in [0, n-2m)`` of the rows of ``z`` (r, n), overwritten. (S, bound)."""
     r, n = z.shape
@@ -359,62 +487,32 @@ def _whole_form(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     m_hi = int(ms[-1])
     hd, e_h = _heads(z, ms)
     tl, e_t = _heads(np.ascontiguousarray(z[:, n - 2 * m_hi :][:, ::-1]), ms)
-    nfft = sfft.next_fast_len(n + 2 * m_hi + 1, real=True)
-    while nfft % 2:
-        nfft = sfft.next_fast_len(nfft + 1, real=True)
-    # autocorrelation R(L) = DCT-I(|F|^2)[L] / nfft, L <= nfft/2 (no wrap-around: nfft > n + 2m)
-    f = sfft.rfft(z, nfft, axis=1, workers=_workers())
-    del z
-    pw = f.real * f.real
-    pw += f.imag * f.imag
-    del f
-    rr = sfft.dct(pw, type=1, axis=1, workers=_workers(), overwrite_x=True)
-    del pw
-    rr = rr[:, : 2 * m_hi + 1] / nfft
-    e_fft = _C_FFT * _U * math.sqrt(math.log2(nfft)) * energy
+    if n > _AC_MIN:
+        rr = np.stack([_autocorr_blocked(z[i], 2 * m_hi) for i in range(r)])
+        del z
+        pb = -(-n // _AC_BLOCK)
+        nlog = math.log2(2 * _AC_BLOCK * sfft.next_fast_len(2 * pb - 1))
+        e_fft = 2.0 * _C_FFT * _U * math.sqrt(nlog) * energy  # two partial correlations
+    else:
+        nfft = sfft.next_fast_len(n + 2 * m_hi + 1, real=True)
+        while nfft % 2:
+            nfft = sfft.next_fast_len(nfft + 1, real=True)
+        # R(L) = DCT-I(|F|^2)[L] / nfft, L <= nfft/2 (no wrap-around: nfft > n + 2m)
+        f = sfft.rfft(z, nfft, axis=1, workers=_workers())
+        del z
+        pw = f.real * f.real
+        pw += f.imag * f.imag
+        del f
+        rr = sfft.dct(pw, type=1, axis=1, workers=_workers(), overwrite_x=True)
+        del pw
+        rr = rr[:, : 2 * m_hi + 1] / nfft
+        e_fft = _C_FFT * _U * math.sqrt(math.log2(nfft)) * energy
     s, mag = _combine(sq, rr[:, ms], rr[:, 2 * ms], hd, tl, +1)
     bound = (
         10 * e_fft[:, None]
         + 4 * e_h
         + 4 * e_t
         + 12 * g_p * energy[:, None]
-        + 8 * _U * mag
-        + _det_bound(s, d)
-    )
-    return s, _SAFETY * bound
-
-
-def _block_form(z: np.ndarray, big_k: int, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sums over ``j in [0, K)`` of rows of ``z`` (r, K + 2 m_hi), overwritten. (S, bound)."""
-    r, lz = z.shape
-    m_hi = int(ms[-1])
-    d = _detrend_rows(z)
-    p, g_p = _prefix_sq(z)
-    e_u = p[:, big_k]
-    e_v = p[:, -1]
-    nfft = sfft.next_fast_len(lz, real=True)
-    fu = sfft.rfft(z[:, :big_k], nfft, axis=1, workers=_workers())
-    fv = sfft.rfft(z, nfft, axis=1, workers=_workers())
-    np.conjugate(fu, out=fu)
-    fu *= fv
-    del fv
-    cc = sfft.irfft(fu, nfft, axis=1, workers=_workers(), overwrite_x=True)[:, : 2 * m_hi + 1]
-    cc = np.ascontiguousarray(cc)
-    del fu
-    e_fft = _C_FFT * _U * math.sqrt(math.log2(nfft)) * np.sqrt(e_u * e_v)
-    h1, e_h1 = _heads(z, ms)
-    h2, e_h2 = _heads(z[:, big_k:], ms)
-    sq = (
-        (p[:, big_k + 2 * ms] - p[:, 2 * ms])
-        + 4 * (p[:, big_k + ms] - p[:, ms])
-        + p[:, big_k][:, None]
-    )
-    s, mag = _combine(sq, cc[:, ms], cc[:, 2 * ms], h1, h2, -1)
-    bound = (
-        10 * e_fft[:, None]
-        + 4 * e_h1
-        + 4 * e_h2
-        + 12 * g_p * e_v[:, None]
         + 8 * _U * mag
         + _det_bound(s, d)
     )
@@ -457,25 +555,113 @@ def _band_fast_cost(n: int, ms: np.ndarray, big_k: int) -> float:
     return _NS_BLOCK * n + 4 * _NS_DOT * m_sum * nblk
 
 
-def _band_rows(xr: np.ndarray, ms: np.ndarray, big_k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fast sums (longdouble) and bounds (r, k) of one band for rows ``xr`` (r, N)."""
+def _block_band(xr: np.ndarray, ms: np.ndarray, big_k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sums over ``j in [0, nfull K)`` of the rows of ``xr`` (r, N) in blocks of ``K``.
+
+    Block ``b`` holds ``z = x[bK : bK + K + 2 m_hi]`` minus its exact line and contributes
+    (see the module docstring) ``[squares] - 8 C_b(m) + 4 H_b(m) - 4 G_b(m) + 2 C_b(2m)``.
+    The correlations enter only through their sum over blocks, so the cross spectra
+    ``conj(F z_b[:K]) F z_b`` are summed (two-level, at most ``_LEVEL`` terms sequentially at
+    each level) and inverse transformed once per band and row. Returns (S longdouble, bound)
+    (r, k) and ``nfull``.
+    """
     r, n = xr.shape
-    if big_k == 0:
-        return _whole_form(xr.copy(), ms)
+    k = ms.size
     m_hi = int(ms[-1])
     lz = big_k + 2 * m_hi
-    nfull = (n - 2 * m_hi - 1) // big_k  # the rest, 2 m_hi + 1 .. K + 2 m_hi samples, below
-    s_tot = np.zeros((r, ms.size), dtype=np.longdouble)
-    b_tot = np.zeros((r, ms.size))
-    s0, s1 = xr.strides
-    win = as_strided(xr, shape=(r, nfull, lz), strides=(s0, big_k * s1, s1), writeable=False)
-    step = max(1, _BATCH // (lz * r))
-    for c0 in range(0, nfull, step):
-        c1 = min(nfull, c0 + step)
-        z = np.array(win[:, c0:c1, :]).reshape(r * (c1 - c0), lz)
-        s, b = _block_form(z, big_k, ms)
-        s_tot += s.reshape(r, c1 - c0, ms.size).sum(axis=1)
-        b_tot += b.reshape(r, c1 - c0, ms.size).sum(axis=1)
+    nfull = (n - 2 * m_hi - 1) // big_k  # the rest, 2 m_hi + 1 .. K + 2 m_hi samples
+    nfft = sfft.next_fast_len(lz, real=True)
+    nspec = nfft // 2 + 1
+    nb = max(1, min(nfull, _BATCH // nfft))
+    nbatch = -(-nfull // nb)
+    workers = _workers()
+    zbuf = np.empty((nb, lz))
+    tmp = np.empty((nb, lz))
+    ubuf = np.zeros((nb, nfft))  # z[:K] zero padded; columns >= K stay zero
+    s_out = np.zeros((r, k), dtype=np.longdouble)
+    b_out = np.zeros((r, k))
+    ld = np.longdouble
+    g_dot = _U * (_DOT_BLOCK + 24.0 + math.log2(max(big_k, 2)))
+    for row in range(r):
+        win = as_strided(
+            xr[row], shape=(nfull, lz), strides=(big_k * xr.strides[1], xr.strides[1]),
+            writeable=False,
+        )
+        spec = np.zeros(nspec, dtype=np.complex128)
+        part = np.zeros(nspec, dtype=np.complex128)
+        npart = 0
+        rest = np.zeros(k, dtype=ld)  # sum over blocks of squares + 4 H - 4 G
+        mag = np.zeros(k)
+        e_rest = np.zeros(k)  # head and prefix error bounds, summed over blocks
+        e_xc = 0.0  # sum over blocks of sqrt(E_U E_V)
+        d_tot = 0.0
+        for c0 in range(0, nfull, nb):
+            q = min(nfull, c0 + nb) - c0
+            z = zbuf[:q]
+            np.copyto(z, win[c0 : c0 + q])
+            d_tot += float(_detrend_rows(z, tmp[:q]).sum())
+            # sums of squares: A(t) = sum_{i<t} z_i^2, B(t) = sum_{K<=i<K+t} z_i^2
+            sq_a = np.square(z[:, : 2 * m_hi])
+            cs_a, dep_a = _cumsum_rows(sq_a)
+            np.square(z[:, big_k:], out=sq_a)
+            cs_b, dep_b = _cumsum_rows(sq_a)
+            e_u = _dot_rows(z[:, :big_k], z[:, :big_k])
+            e_v = e_u + cs_b[:, -1]
+            g_p = _U * (max(dep_a, dep_b) + 2) + g_dot
+            a1, a2 = cs_a[:, ms - 1], cs_a[:, 2 * ms - 1]
+            b1, b2 = cs_b[:, ms - 1], cs_b[:, 2 * ms - 1]
+            sq = 6.0 * e_u[:, None] + b2 + 4.0 * b1 - a2 - 4.0 * a1
+            h1, e_h1 = _heads(z, ms)
+            h2, e_h2 = _heads(z[:, big_k:], ms)
+            rest += (sq.astype(ld) + 4.0 * h1.astype(ld) - 4.0 * h2.astype(ld)).sum(axis=0)
+            mag += (np.abs(sq) + 4.0 * np.abs(h1) + 4.0 * np.abs(h2)).sum(axis=0)
+            e_rest += (4.0 * e_h1 + 4.0 * e_h2 + (16.0 * g_p + 96.0 * _U) * e_v[:, None]).sum(
+                axis=0
+            )
+            e_xc += float(np.sqrt(e_u * e_v).sum())
+            # cross spectra of the blocks, summed
+            ub = ubuf[:q]
+            ub[:, :big_k] = z[:, :big_k]
+            fu = sfft.rfft(ub, axis=1, workers=workers)
+            fv = sfft.rfft(z, nfft, axis=1, workers=workers)
+            np.conjugate(fu, out=fu)
+            fu *= fv
+            del fv
+            part += fu.sum(axis=0)
+            del fu
+            npart += 1
+            if npart == _LEVEL:
+                spec += part
+                part[:] = 0.0
+                npart = 0
+        spec += part
+        cc = sfft.irfft(spec, nfft, workers=workers)[: 2 * m_hi + 1]
+        c_m, c_2m = cc[ms], cc[2 * ms]
+        s = rest - 8.0 * c_m.astype(ld) + 2.0 * c_2m.astype(ld)
+        mag += 8.0 * np.abs(c_m) + 2.0 * np.abs(c_2m)
+        # FFT correlation (per block, calibrated) + spectrum summation over the blocks:
+        # |delta C(L)| <= gamma * sum_f sum_b |F u_b| |F v_b| / nfft <= gamma * e_xc
+        gamma = _C_FFT * _U * math.sqrt(math.log2(nfft)) + _U * (
+            nb + _LEVEL + nbatch // _LEVEL + 2
+        )
+        sp = np.maximum(s.astype(np.float64), 0.0)
+        bound = (
+            10.0 * gamma * e_xc
+            + e_rest
+            + 8.0 * _U * mag
+            + 2.0 * np.sqrt(sp * d_tot)  # Cauchy-Schwarz over the blocks
+            + d_tot
+        )
+        s_out[row] = s
+        b_out[row] = _SAFETY * bound
+    return s_out, b_out, nfull
+
+
+def _band_rows(xr: np.ndarray, ms: np.ndarray, big_k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fast sums (longdouble) and bounds (r, k) of one band for rows ``xr`` (r, N)."""
+    if big_k == 0:
+        return _whole_form(xr.copy(), ms)
+    s_tot, b_tot, nfull = _block_band(xr, ms, big_k)
     s_last, b_last = _whole_form(xr[:, nfull * big_k :].copy(), ms)
     return s_tot + s_last, b_tot + b_last
 

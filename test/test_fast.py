@@ -239,3 +239,64 @@ def test_oadev_all_taus_uses_the_fast_engine_and_matches_direct(monkeypatch) -> 
     calls.clear()
     allan.oadev(y, 10.0, taus="octave")  # few taus: the direct loop
     assert not calls
+
+
+def test_two_level_autocorrelation_matches_plain_fft() -> None:
+    """The blocked (2-D) autocorrelation of long records equals the zero-padded FFT one."""
+    import scipy.fft as sfft
+
+    from allan_ros.fast import _AC_BLOCK, _autocorr_blocked
+
+    rng = np.random.default_rng(71)
+    for n in (3 * _AC_BLOCK, 3 * _AC_BLOCK + 17, 5 * _AC_BLOCK - 1):
+        z = rng.standard_normal(n)
+        f = sfft.rfft(z, 2 * n)
+        ref = sfft.irfft(f.real**2 + f.imag**2, 2 * n)[:n]
+        got = _autocorr_blocked(z, n - 1)
+        assert got.shape == (n,)
+        lags = [0, 1, _AC_BLOCK - 1, _AC_BLOCK, _AC_BLOCK + 1, 2 * _AC_BLOCK, n - 2, n - 1]
+        exact = np.array([z[: n - lag] @ z[lag:] for lag in lags])
+        np.testing.assert_allclose(got[lags], exact, rtol=0, atol=1e-9 * (z @ z))
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * (z @ z))
+
+
+def test_long_record_whole_form_and_bound() -> None:
+    """Records above _AC_MIN (two-level autocorrelation in the whole-record form)."""
+    from allan_ros.fast import _AC_MIN
+
+    n = _AC_MIN + 40_001
+    x = np.concatenate([make("white", n, 1, 81), make("random_walk", n, 1, 82)], axis=1)
+    ms = np.unique(
+        np.concatenate([[1, 2, 17, 300, 5000], np.linspace(n // 24, (n - 1) // 2, 10)])
+    ).astype(np.int64)
+    ref = direct_reference(x, ms)
+    s, _, bound, direct, _ = _fast_impl(x, ms, fallback=False, force="fast")
+    assert not direct.any()
+    assert np.all(np.abs(s - ref) <= bound)
+    s2, _ = oavar_sums_fast(x, ms)
+    assert np.all(np.abs(s2 - ref) <= REL * ref)
+
+
+def test_chunked_detrend_and_uncached_basis(monkeypatch) -> None:
+    """The chunked line removal of long rows (forced on short ones) stays exact."""
+    from allan_ros import fast
+
+    monkeypatch.setattr(fast, "_BASIS_CACHE_MAX", 1 << 10)
+    for kind, seed in [("white_bias", 91), ("ramp", 92), ("random_walk", 93)]:
+        check_all_m(make(kind, 9000, 1, seed)[:, 0])
+
+
+def test_many_batches_spectrum_summation_levels(monkeypatch) -> None:
+    """Tiny batches: the cross spectra of many batches are summed over several levels."""
+    from allan_ros import fast
+
+    monkeypatch.setattr(fast, "_BATCH", 1 << 9)
+    monkeypatch.setattr(fast, "_LEVEL", 4)
+    x = make("flicker", 30_000, 2, 95)
+    ms = np.arange(1, 15_000)
+    s, _, bound, direct, _ = _fast_impl(x, ms, fallback=False, force="fast")
+    ref = direct_reference(x, ms)
+    assert not direct.any()
+    assert np.all(np.abs(s - ref) <= bound)
+    s2, _ = oavar_sums_fast(x, ms)
+    assert np.all(np.abs(s2 - ref) <= REL * ref)
