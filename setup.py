@@ -46,6 +46,7 @@ setup(
             "hypothesis>=6",
             "allantools>=2019.9",
             "ruff>=0.4",
+            "mypy>=1.5",
             "colcon-common-extensions",
             "matplotlib>=3.6",
         ],

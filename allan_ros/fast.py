@@ -555,7 +555,8 @@ def _band_fast_cost(n: int, ms: np.ndarray, big_k: int) -> float:
     return _NS_BLOCK * n + 4 * _NS_DOT * m_sum * nblk
 
 
-def _block_band(xr: np.ndarray, ms: np.ndarray, big_k: int) -> tuple[np.ndarray, np.ndarray]:
+def _block_band(xr: np.ndarray, ms: np.ndarray,
+                big_k: int) -> tuple[np.ndarray, np.ndarray, int]:
     """Sums over ``j in [0, nfull K)`` of the rows of ``xr`` (r, N) in blocks of ``K``.
 
     Block ``b`` holds ``z = x[bK : bK + K + 2 m_hi]`` minus its exact line and contributes

@@ -580,9 +580,9 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
     readoffs = slope_readoffs(t, a)
     if t.size < 2:
         nan = float("nan")
-        terms = {n: Term(n, nan, nan, nan, nan, nan, units[n], False, "no usable curve points")
+        empty = {n: Term(n, nan, nan, nan, nan, nan, units[n], False, "no usable curve points")
                  for n in TERMS}
-        return AxisFit(terms, readoffs, slope0, dict.fromkeys(TERMS), sensor=sensor,
+        return AxisFit(empty, readoffs, slope0, dict.fromkeys(TERMS), sensor=sensor,
                        fs=fs, n_samples=n_samples, points=int(t.size))
     if edf is None:
         if n_samples is None or fs is None:
@@ -607,7 +607,7 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
         corr = _corr_matrix(t, mu)
         g = fitter.phi * (fitter.sw / model)[:, None]
         scores = {}
-        for j in np.flatnonzero(active):
+        for j in np.flatnonzero(active).tolist():
             if c_hat[j] <= 0:
                 scores[int(j)] = 0.0
                 continue
@@ -654,7 +654,8 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
                            math.sqrt(c_hat[j]))
     tau_b = _tau_of_min(t, c_hat)
     advice = _record_advice(t, fitter, c_hat, terms, corr, fs, n_samples)
-    return AxisFit(terms, readoffs, slope0, advice, sensor=sensor, fs=float(fs),
+    return AxisFit(terms, readoffs, slope0, advice, sensor=sensor,
+                   fs=None if fs is None else float(fs),
                    n_samples=None if n_samples is None else int(n_samples), tau_b=tau_b,
                    deviance=float(d_min), points=int(t.size), kappa=kappas)
 

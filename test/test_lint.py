@@ -63,3 +63,20 @@ def test_no_unsafe_deserialisation() -> None:
                         and isinstance(func.value, ast.Name) and func.value.id == "yaml"):
                     bad.append(f"{path.name}:{node.lineno} yaml.{func.attr}()")
     assert not bad, bad
+
+
+CORE = ["allan_ros/allan.py", "allan_ros/fast.py", "allan_ros/noise_model.py",
+        "allan_ros/segments.py", "allan_ros/streaming.py", "allan_ros/synth.py",
+        "allan_ros/analysis.py", "allan_ros/report.py", "allan_ros/plot.py",
+        "allan_ros/samples.py", "allan_ros/io", "allan_ros/lsm9ds1", "allan_ros/cli.py",
+        "allan_ros/progress.py"]
+
+
+def test_mypy_core() -> None:
+    """The numeric core, readers, driver logic and CLI type-check (mypy)."""
+    mypy = shutil.which("mypy") or str(Path(sys.executable).parent / "mypy")
+    if not Path(mypy).exists():
+        pytest.skip("mypy is not installed (pip install '.[test]')")
+    out = subprocess.run([mypy, "--ignore-missing-imports", "--no-error-summary", *CORE],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr

@@ -306,3 +306,13 @@ def test_bad_arguments() -> None:
     empty = fit_axis(tau, np.full(3, np.nan), np.ones(3))
     assert not any(t.identifiable for t in empty.terms.values())
     json.dumps(axis_fit_to_dict(empty), allow_nan=False)
+
+
+def test_fit_axis_with_explicit_edf_needs_no_rate() -> None:
+    """A curve with its own EDF fits without fs / n_samples given."""
+    from allan_ros.noise_model import fit_axis
+
+    tau = np.geomspace(0.01, 100.0, 40)
+    avar = (1e-3) ** 2 / tau
+    fit = fit_axis(tau, avar, np.full(tau.size, 200.0), sensor="gyro")
+    assert fit.terms["white_noise"].value == pytest.approx(1e-3, rel=1e-3)
