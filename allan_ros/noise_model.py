@@ -513,8 +513,14 @@ def slope_readoffs(tau: np.ndarray, avar: np.ndarray) -> dict[str, float | None]
             "white_noise": (-0.5, 1.0, 1.0),
             "random_walk": (0.5, 3.0, 1.0),
             "rate_ramp": (1.0, math.sqrt(2.0), 1.0)}
+    # Q and N live at the short-tau end, K and R at the long end: searching the whole curve
+    # would read a -1 slope off the noisy last points (few terms) as quantization.
+    k_short = max(2, int(math.ceil(0.4 * tau.size)))
+    regions = {"quantization": slice(0, k_short), "white_noise": slice(0, k_short),
+               "random_walk": slice(tau.size // 3, None), "rate_ramp": slice(tau.size // 3, None)}
     for name, (s, t0, _) in spec.items():
-        i = int(np.argmin(np.abs(slope - s)))
+        idx = np.arange(tau.size)[regions[name]]
+        i = int(idx[np.argmin(np.abs(slope[idx] - s))])
         if abs(slope[i] - s) > 0.25:
             continue
         out[name] = float(adev[i] * (t0 / tau[i]) ** s)
