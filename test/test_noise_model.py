@@ -316,3 +316,15 @@ def test_fit_axis_with_explicit_edf_needs_no_rate() -> None:
     avar = (1e-3) ** 2 / tau
     fit = fit_axis(tau, avar, np.full(tau.size, 200.0), sensor="gyro")
     assert fit.terms["white_noise"].value == pytest.approx(1e-3, rel=1e-3)
+
+
+def test_readoffs_ignore_a_noisy_drop_at_the_long_end() -> None:
+    """A -1 slope in the last few (few-term) points is not quantization; N is still read."""
+    from allan_ros.noise_model import slope_readoffs
+
+    tau = np.geomspace(0.01, 1000.0, 51)
+    adev = 1e-3 / np.sqrt(tau) + 1e-4
+    adev[-4:] = adev[-5] * (tau[-5] / tau[-4:])  # the last points fall like 1/tau
+    r = slope_readoffs(tau, adev**2)
+    assert r["quantization"] is None
+    assert r["white_noise"] == pytest.approx(1e-3, rel=0.15)
