@@ -180,7 +180,7 @@ def _is_number(tok: str) -> bool:
 
 def _first_line(path: Path, comments: str) -> tuple[int, str | None]:
     """Index (0-based, counting every line) and text of the first non-blank, non-comment line."""
-    with open(path, encoding="utf-8", errors="replace") as f:
+    with open(path, encoding="utf-8-sig", errors="replace") as f:
         for i, line in enumerate(f):
             s = line.strip()
             if s and not s.startswith(comments):
@@ -194,7 +194,7 @@ def _slow_parse(
     """Line-by-line parse that turns missing cells into NaN and names the first bad cell."""
     rows: list[list[float]] = []
     need = max(usecols) + 1
-    with open(path, encoding="utf-8", errors="replace") as f:
+    with open(path, encoding="utf-8-sig", errors="replace") as f:
         for lineno, line in enumerate(f, start=1):
             if lineno <= skip:
                 continue
@@ -322,7 +322,7 @@ def read_csv(
     try:
         table = np.loadtxt(
             p, delimiter=delimiter, skiprows=skip, usecols=usecols, comments=comments,
-            ndmin=2, dtype=np.float64, encoding="utf-8",
+            ndmin=2, dtype=np.float64, encoding="utf-8-sig",
         )
     except ValueError:
         table = _slow_parse(p, skip, delimiter, usecols, comments)
@@ -376,7 +376,7 @@ def _ns_column(
     try:
         ns = np.loadtxt(
             path, delimiter=delimiter, skiprows=skip, usecols=[col], comments=comments,
-            ndmin=1, dtype=np.int64, encoding="utf-8",
+            ndmin=1, dtype=np.int64, encoding="utf-8-sig",
         ).reshape(-1)
     except ValueError:
         return fallback * 1e-9

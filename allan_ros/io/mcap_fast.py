@@ -502,29 +502,55 @@ def _fallback(
 # chunks and files
 
 
+_DECOMPRESS_PIECE = 4 << 20
+"""Output produced per decompression step: a chunk header's size claim is never allocated
+up front (a corrupt or hostile claim of up to MAX_CHUNK_BYTES, or a decompression bomb in a
+truncated chunk, would otherwise allocate it); memory follows the data actually produced."""
+
+
 def _decompress(compression: str, data: bytes, usize: int, partial: bool = False) -> bytes:
-    """Decompress a chunk's records, never producing more than ``usize`` bytes."""
+    """Decompress a chunk's records, never producing (or allocating) more than ``usize`` bytes.
+
+    ``partial``: the chunk is truncated; return what its first bytes decompress to (at most
+    ``usize``). Otherwise the output must be exactly ``usize`` bytes long (else ``_Corrupt``).
+    """
     if compression == "":
         return data
+    parts: list[bytes] = []
+    got = 0
     if compression == "zstd":
         import zstandard
 
-        dctx = zstandard.ZstdDecompressor()
-        if partial:
-            out = dctx.decompressobj().decompress(data)
-            return out[:usize]
-        try:
-            csize = zstandard.frame_content_size(data)
-        except zstandard.ZstdError as exc:
-            raise _Corrupt(f"zstd: {exc}") from None
-        if csize >= 0 and csize != usize:
-            raise _Corrupt(f"zstd frame holds {csize} bytes, chunk header says {usize}")
-        return dctx.decompress(data, max_output_size=usize)
+        if not partial:
+            try:
+                csize = zstandard.frame_content_size(data)
+            except zstandard.ZstdError as exc:
+                raise _Corrupt(f"zstd: {exc}") from None
+            if csize >= 0 and csize != usize:
+                raise _Corrupt(f"zstd frame holds {csize} bytes, chunk header says {usize}")
+        reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data))
+        while got < usize:
+            piece = reader.read(min(_DECOMPRESS_PIECE, usize - got))
+            if not piece:
+                break
+            parts.append(piece)
+            got += len(piece)
+        if not partial and got == usize and reader.read(1):
+            raise _Corrupt(f"zstd data decompresses to more than the {usize} B of the header")
+        return b"".join(parts)
     if compression == "lz4":
         import lz4.frame
 
         d = lz4.frame.LZ4FrameDecompressor()
-        return d.decompress(data, max_length=usize)
+        src = data
+        while got < usize:
+            piece = d.decompress(src, max_length=min(_DECOMPRESS_PIECE, usize - got))
+            src = b""
+            parts.append(piece)
+            got += len(piece)
+            if d.eof or d.needs_input:
+                break
+        return b"".join(parts)
     raise _Corrupt(f"unsupported chunk compression {compression!r}")
 
 
@@ -720,6 +746,10 @@ def _scan_file(
             elif op in (OP_DATA_END, OP_FOOTER):
                 ended = True
                 drain(0)
+                if op == OP_FOOTER and pos + 9 + ln + 8 < size:
+                    scan.lost.append(
+                        f"{where}: footer record before the end of the file (corrupt file); "
+                        f"the remaining {size - pos - 9 - ln} bytes are not read")
                 break
             else:
                 f.seek(ln, io.SEEK_CUR)
@@ -830,6 +860,7 @@ def read_mcap(
         raise
     out: dict[str, tuple[ImuSamples, dict[str, Any]]] = {}
     storage = "mcap" if p.is_file() else "rosbag2-mcap"
+    listed = _listed_counts(p)
     for t in topics:
         acc = scan.acc.get(t, _Acc())
         lost = list(scan.lost)
@@ -837,6 +868,14 @@ def read_mcap(
         if acc.n_undecodable:
             lost.append(f"{acc.n_undecodable} messages could not be decoded "
                         f"({acc.undecodable_reason})")
+        # cross-check with the summary statistics: records skipped as unknown (a damaged
+        # opcode) or a premature end would otherwise lose messages without a note
+        missing = listed.get(t, -1) - acc.count - acc.n_undecodable
+        if missing > 0 and (missing > scan.n_lost or not lost):
+            lost.append(f"the summary lists {listed[t]} messages on {t}, "
+                        f"{acc.count + acc.n_undecodable} found: {missing} missing "
+                        "(corrupt or unreadable records skipped)")
+            n_lost = max(n_lost, missing + acc.n_undecodable)
         if acc.count == 0:
             if topic == "*" and len(topics) > 1:
                 continue
@@ -913,6 +952,18 @@ def _summary_topics(path: Path) -> dict[str, tuple[str, int]] | None:
             n += prev[1]
         out[topic] = (msgtype, n)
     return out
+
+
+def _listed_counts(path: Path) -> dict[str, int]:
+    """Message counts per topic from the summary statistics of every file ({} if unknown)."""
+    total: dict[str, int] = {}
+    for fp in mcap_files(path):
+        s = _summary_topics(fp)
+        if s is None or any(n < 0 for _ty, n in s.values()):
+            return {}
+        for t, (_ty, n) in s.items():
+            total[t] = total.get(t, 0) + n
+    return total
 
 
 def mcap_topics(
