@@ -109,6 +109,9 @@ class AllanResult:
         Lower and upper bound of the two-sided ``confidence`` chi-square interval on ``dev``.
     confidence : float
         Two-sided confidence level of ``[lo, hi]`` (default 0.683, "1 sigma").
+    n_samples : int or None
+        Rate samples the curve comes from (phase points - 1); for curves pooled over several
+        windows, all samples of all windows. Used by the fit's record-length advice.
     """
 
     kind: str
@@ -121,6 +124,7 @@ class AllanResult:
     lo: np.ndarray
     hi: np.ndarray
     confidence: float
+    n_samples: int | None = None
 
     @property
     def var(self) -> np.ndarray:
@@ -937,7 +941,7 @@ def _deviation(kind: str, data: Any, fs: float, taus: TauSpec, data_type: str,
     if one_d:
         dev, edf, lo, hi = dev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0]
     return AllanResult(kind=kind, fs=fs, m=m, tau=m / fs, dev=dev, n=cnt, edf=edf, lo=lo,
-                       hi=hi, confidence=conf)
+                       hi=hi, confidence=conf, n_samples=int(x.shape[0]) - 1)
 
 
 
@@ -1339,7 +1343,7 @@ def oadev_from_sums(fs: float, m: Any, sumsq: Any, count: Any, *, n_samples: int
     if one_d:
         dev, edf, lo, hi = dev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0]
     return AllanResult(kind="oadev", fs=fs, m=mi, tau=tau, dev=dev, n=cnt, edf=edf, lo=lo,
-                       hi=hi, confidence=conf)
+                       hi=hi, confidence=conf, n_samples=int(n_samples))
 
 
 # --------------------------------------------------------------------------------------------

@@ -725,6 +725,9 @@ def _record_advice(t: np.ndarray, fitter: _Fitter, c_hat: np.ndarray, terms: dic
 
 
 def _n_samples_of(result: Any) -> int | None:
+    known = getattr(result, "n_samples", None)
+    if known is not None:
+        return int(known)
     try:
         n = np.asarray(result.n, dtype=np.int64)
         m = np.asarray(result.m, dtype=np.int64)

@@ -328,3 +328,16 @@ def test_readoffs_ignore_a_noisy_drop_at_the_long_end() -> None:
     r = slope_readoffs(tau, adev**2)
     assert r["quantization"] is None
     assert r["white_noise"] == pytest.approx(1e-3, rel=0.15)
+
+
+def test_pooled_results_carry_their_sample_count_to_the_fit() -> None:
+    """oadev_from_sums keeps n_samples (all windows), and fit_result uses it."""
+    from allan_ros.allan import oadev, oadev_from_sums
+    from allan_ros.noise_model import _n_samples_of
+
+    rng = np.random.default_rng(3)
+    y = rng.standard_normal(5000)
+    r = oadev(y, 10.0, taus="octave")
+    assert r.n_samples == 5000 == _n_samples_of(r)
+    pooled = oadev_from_sums(10.0, [1, 2], [10.0, 20.0], [4000, 3996], n_samples=4002)
+    assert _n_samples_of(pooled) == 4002
