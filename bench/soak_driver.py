@@ -20,31 +20,10 @@ import time
 
 import numpy as np
 
+from allan_ros.lsm9ds1.bus import CountingBus
 from allan_ros.lsm9ds1.driver import BusError, DriverConfig, LSM9DS1Driver
 from allan_ros.lsm9ds1.sim import SimulatedLSM9DS1
 from allan_ros.synth import NoiseSpec
-
-
-class CountingBus:
-    """The simulator, counting the transfers that failed."""
-
-    def __init__(self, sim: SimulatedLSM9DS1) -> None:
-        self.sim = sim
-        self.failures = 0
-
-    def read(self, addr: int, reg: int, n: int) -> bytes:
-        try:
-            return self.sim.read(addr, reg, n)
-        except OSError:
-            self.failures += 1
-            raise
-
-    def write(self, addr: int, reg: int, data: bytes) -> None:
-        try:
-            self.sim.write(addr, reg, data)
-        except OSError:
-            self.failures += 1
-            raise
 
 
 def main() -> None:

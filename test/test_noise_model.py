@@ -13,6 +13,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from reference_helpers import direct_oavar
 
 from allan_ros.allan import oadev
 from allan_ros.noise_model import (
@@ -35,14 +36,6 @@ from allan_ros.synth import NoiseSpec, gauss_markov_avar, generate
 FLOOR = 2.0 * math.log(2.0) / math.pi
 
 
-def direct_oavar(rate: np.ndarray, fs: float, m: np.ndarray) -> np.ndarray:
-    """Independent overlapping AVAR (NIST SP 1065) for the tests that avoid allan.py."""
-    x = np.concatenate([[0.0], np.cumsum(rate - rate.mean())]) / fs
-    out = np.empty(len(m))
-    for i, mm in enumerate(m):
-        d = x[2 * mm :] - 2.0 * x[mm:-mm] + x[: -2 * mm]
-        out[i] = np.mean(d**2) / (2.0 * (mm / fs) ** 2)
-    return out
 
 
 def _coeffs(**kw: float) -> dict[str, float]:

@@ -48,6 +48,7 @@ from allan_ros.io import InputError, list_imu_topics, read_bag, read_csv
 from allan_ros.io.bags import read_rosbags, typestore
 from allan_ros.io.mcap_fast import read_mcap
 from allan_ros.io.writers import imu_cdr_payloads, write_mcap, write_rosbag2
+from allan_ros.lsm9ds1.bus import CountingBus
 from allan_ros.lsm9ds1.driver import BusError, DriverConfig, LSM9DS1Driver
 from allan_ros.lsm9ds1.sim import SimulatedLSM9DS1
 from allan_ros.report import safe_join, safe_name, write_outputs
@@ -579,28 +580,6 @@ def test_yaml_metadata_is_never_executed(tmp_path: Path) -> None:
 
 # =============================================================================================
 # 3. driver fault injection
-
-
-class CountingBus:
-    """Wraps the simulator and counts the transfers that failed (the truth for bus_errors)."""
-
-    def __init__(self, sim: SimulatedLSM9DS1) -> None:
-        self.sim = sim
-        self.failures = 0
-
-    def read(self, addr: int, reg: int, n: int) -> bytes:
-        try:
-            return self.sim.read(addr, reg, n)
-        except OSError:
-            self.failures += 1
-            raise
-
-    def write(self, addr: int, reg: int, data: bytes) -> None:
-        try:
-            self.sim.write(addr, reg, data)
-        except OSError:
-            self.failures += 1
-            raise
 
 
 def run_faulty_driver(duration_s: float, seed: int, odr: float = 238.0) -> dict[str, Any]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from reference_helpers import direct_oavar as oavar
 
 from allan_ros.synth import (
     NoiseGenerator,
@@ -22,14 +23,6 @@ from allan_ros.synth import (
 FLOOR = 2.0 * np.log(2.0) / np.pi
 
 
-def oavar(rate: np.ndarray, fs: float, m: np.ndarray) -> np.ndarray:
-    """Direct overlapping Allan variance of 1-D rate data at averaging factors m."""
-    x = np.concatenate([[0.0], np.cumsum(rate - rate.mean())]) / fs
-    out = np.empty(len(m))
-    for i, mm in enumerate(m):
-        d = x[2 * mm :] - 2.0 * x[mm:-mm] + x[: -2 * mm]
-        out[i] = np.mean(d**2) / (2.0 * (mm / fs) ** 2)
-    return out
 
 
 def test_streaming_equals_batch_all_terms() -> None:

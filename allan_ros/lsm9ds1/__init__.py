@@ -10,7 +10,7 @@
 
 from __future__ import annotations
 
-from allan_ros.lsm9ds1.bus import Bus, SMBus2Bus
+from allan_ros.lsm9ds1.bus import Bus, CountingBus, SMBus2Bus
 from allan_ros.lsm9ds1.driver import (
     BusError,
     DeviceNotFoundError,
@@ -25,6 +25,7 @@ from allan_ros.lsm9ds1.sim import SimulatedLSM9DS1
 __all__ = [
     "Bus",
     "BusError",
+    "CountingBus",
     "DeviceNotFoundError",
     "DriverConfig",
     "DriverCounters",

@@ -98,3 +98,31 @@ class SMBus2Bus:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class CountingBus:
+    """A :class:`Bus` wrapper that counts the transfers that failed with :class:`OSError`.
+
+    Used by the fault-injection tests and soak benchmarks as the ground truth for the driver's
+    ``bus_errors`` counter; also handy on a rig to measure how flaky a wire is.
+    """
+
+    def __init__(self, bus: Bus) -> None:
+        self.bus = bus
+        self.failures = 0
+
+    def read(self, addr: int, reg: int, n: int) -> bytes:
+        """Read through the wrapped bus, counting a failure before re-raising it."""
+        try:
+            return self.bus.read(addr, reg, n)
+        except OSError:
+            self.failures += 1
+            raise
+
+    def write(self, addr: int, reg: int, data: bytes) -> None:
+        """Write through the wrapped bus, counting a failure before re-raising it."""
+        try:
+            self.bus.write(addr, reg, data)
+        except OSError:
+            self.failures += 1
+            raise
