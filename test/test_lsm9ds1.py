@@ -589,3 +589,21 @@ def test_smbus2_bus_uses_block_reads_and_rdwr(monkeypatch: pytest.MonkeyPatch) -
         bus.write(0x6B, 0x22, b"\x44")
     assert calls == [("open", 1), ("block", 0x6B, 0x0F, 1), ("rdwr", 0x6B, b"\x18", 384),
                      ("wbyte", 0x6B, 0x22, 0x44), ("close",)]
+
+
+def test_forced_overrun_overwrites_the_oldest_queued_samples() -> None:
+    """Continuous mode overwrites the oldest FIFO slots (DS §3.5.3): the loss sits before the
+    oldest sample still queued, which is where the driver puts the gap in its stamps."""
+    sim, drv = make({"record_times": True})
+    last_stamp = joined(run(sim, drv, 2.0)).t[-1]
+    last_true = sim.popped_times[-1]
+    sim.advance(20.5 / 119.0)
+    level = sim.fifo_level
+    assert level >= 19
+    sim.force_overrun(5)
+    assert sim.fifo_level == level - 5
+    r = drv.read()
+    assert r.overrun and len(r.imu) == level - 5
+    first_true = sim.popped_times[-len(r.imu)]
+    assert (first_true - last_true) * 119.0 == pytest.approx(6.0, abs=0.01)  # 5 lost
+    assert (r.imu.t[0] - last_stamp) * 119.0 == pytest.approx(6.0, abs=0.6)  # gap in stamps

@@ -230,17 +230,28 @@ class SimulatedLSM9DS1:
             self._who_am_i[int(address)] = int(value) & 0xFF
 
     def force_overrun(self, n_lost: int = 1) -> None:
-        """Lose the next ``n_lost`` samples as if overwritten, setting FIFO_SRC.OVRN."""
+        """Lose ``n_lost`` samples as a real overrun does, setting FIFO_SRC.OVRN.
+
+        In continuous mode the chip overwrites the *oldest* slots (DS §3.5.3), so the loss sits
+        between the last sample read and the oldest one still in the FIFO: the oldest
+        ``n_lost`` queued samples are dropped. When fewer are queued, the rest of the loss is
+        taken from the next samples due (they never reach the FIFO).
+        """
         if n_lost < 1:
             raise ValueError(f"n_lost must be >= 1, got {n_lost}")
         self._sync()
         if self._odr <= 0:
             return
-        for gen in (self._gen_gyro, self._gen_accel):  # keep the noise records continuous
-            if gen is not None:
-                gen.next(int(n_lost))  # type: ignore[attr-defined]
-        self._grid_k += int(n_lost)  # these grid samples never reach the FIFO
-        self.samples_produced += int(n_lost)
+        queued = min(int(n_lost), len(self._fifo))
+        for _ in range(queued):
+            self._fifo.popleft()
+        rest = int(n_lost) - queued
+        if rest:
+            for gen in (self._gen_gyro, self._gen_accel):  # keep the noise records continuous
+                if gen is not None:
+                    gen.next(rest)  # type: ignore[attr-defined]
+            self._grid_k += rest  # these grid samples never reach the FIFO
+            self.samples_produced += rest
         self._ovrn = True
 
     def set_stuck(self, stuck: bool = True) -> None:
