@@ -712,3 +712,13 @@ def test_csv_nan_and_bad_cells(tmp_path: Path) -> None:
         read_csv(empty)
     with pytest.raises(InputError, match="no such file"):
         read_csv(tmp_path / "missing.csv")
+
+
+def test_csv_row_with_extra_cells_is_an_error_not_silently_truncated(tmp_path) -> None:
+    from allan_ros.io import InputError, read_csv
+
+    p = tmp_path / "ragged.csv"
+    p.write_text("t,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,9.8\n0.01,0,0,0,0,0,9.8,99\n"
+                 "0.02,0,0,0,0,0,9.8\n")
+    with pytest.raises(InputError, match=r"ragged.csv:3: 8 columns"):
+        read_csv(p)

@@ -189,9 +189,11 @@ def _first_line(path: Path, comments: str) -> tuple[int, str | None]:
 
 
 def _slow_parse(
-    path: Path, skip: int, delimiter: str | None, usecols: list[int], comments: str
+    path: Path, skip: int, delimiter: str | None, usecols: list[int], comments: str,
+    ncols: int | None = None,
 ) -> np.ndarray:
-    """Line-by-line parse that turns missing cells into NaN and names the first bad cell."""
+    """Line-by-line parse that turns missing cells into NaN and names the first bad cell
+    (and the first row with more cells than ``ncols``, the width of the first line)."""
     rows: list[list[float]] = []
     need = max(usecols) + 1
     with open(path, encoding="utf-8-sig", errors="replace") as f:
@@ -205,6 +207,10 @@ def _slow_parse(
             if len(toks) < need:
                 raise InputError(
                     f"{path}:{lineno}: {len(toks)} columns, expected at least {need}"
+                )
+            if ncols is not None and len(toks) > ncols:
+                raise InputError(
+                    f"{path}:{lineno}: {len(toks)} columns, the file's first line has {ncols}"
                 )
             row = []
             for j in usecols:
@@ -320,12 +326,17 @@ def read_csv(
     usecols = [j for j, n in enumerate(names) if n not in _SKIP]
     used = [names[j] for j in usecols]
     try:
+        # all columns, then select: a row with a cell too many or too few makes loadtxt fail
+        # and the line-by-line parser name it (usecols would silently ignore extra cells)
         table = np.loadtxt(
-            p, delimiter=delimiter, skiprows=skip, usecols=usecols, comments=comments,
+            p, delimiter=delimiter, skiprows=skip, comments=comments,
             ndmin=2, dtype=np.float64, encoding="utf-8-sig",
         )
+        if table.shape[1] != ncols:
+            raise ValueError("column count differs from the first line")
+        table = table[:, usecols]
     except ValueError:
-        table = _slow_parse(p, skip, delimiter, usecols, comments)
+        table = _slow_parse(p, skip, delimiter, usecols, comments, ncols)
     except OSError as exc:
         raise InputError(f"{p}: cannot read ({exc.strerror or exc})") from None
     if table.shape[0] == 0:
