@@ -46,7 +46,9 @@ working precision even under a bias of ``1e4`` times the noise. (2) The averagin
 processed in bands ``(m_hi/16, m_hi]``; each band works on blocks of ``K = 8 m_hi`` samples
 (the remainder of ``2 m_hi + 1 .. K + 2 m_hi`` samples, and every ``m > N / 24``, in the
 whole-record form), so that ``sum z^2 / S`` stays bounded independently of the record length
-for the usual power-law noises.
+for the usual power-law noises. The band holding ``N / 24`` joins the whole-record form when
+``N / m <= 128`` over it (the ratio ``K / m`` within the blocked bands); those of its ``m`` whose
+whole-record bound fails are redone in blocks.
 
 Error bound (per ``m`` and column, summed over blocks), with ``E = sum z^2`` of the block::
 
@@ -526,13 +528,22 @@ def _plan(n: int, ms: np.ndarray) -> list[tuple[np.ndarray, int]]:
     """Split sorted unique ``ms`` into bands ``(ms_band, K)``; ``K = 0`` is the whole form.
 
     Bands ``(m_hi/_RHO, m_hi]`` use blocks of ``K = _BETA m_hi`` while ``3 K <= n``; above
-    ``m_cap = n / (3 _BETA)`` everything goes to one whole-record band (``n / m >= 24``).
+    ``m_cap = n / (3 _BETA)`` everything goes to one whole-record band (``n / m >= 24``). The
+    band holding ``m_cap`` joins the whole-record band when ``n / m_lo <= _RHO _BETA`` (the
+    ratio block length / m of the blocked bands); where the whole-record bound then fails,
+    those ``m <= m_cap`` are redone in blocks (before any direct fallback).
     """
     bands: list[tuple[np.ndarray, int]] = []
     m_cap = n // (3 * _BETA)
     lo = 0
     hi = _RHO
     while lo < ms.size:
+        if hi >= m_cap and n <= _RHO * _BETA * (hi // _RHO):
+            # the last blocked band would need few blocks (and a long remainder): its m
+            # (n / m <= _RHO _BETA, as well conditioned as the blocks) join the whole form,
+            # whose one autocorrelation serves them at the cost of their head sums
+            bands.append((ms[lo:], 0))
+            break
         top = min(hi, m_cap)
         up = int(np.searchsorted(ms, top, side="right"))
         if up > lo and top >= 1:
@@ -703,6 +714,18 @@ def _fast_impl(
                     s_all[sl.start + i, g0:g1] = _direct_rows(xr, mv)
                 continue
             s, b = _band_rows(xr, band, big_k)
+            if big_k == 0:
+                # m of a folded band (see _plan) whose whole-record bound fails: blocks first
+                retry = np.nonzero(
+                    (band <= n // (3 * _BETA)) & ~np.all(b <= _TOL * s.astype(np.float64), axis=0)
+                )[0]
+                sub = band[retry]
+                k_sub = _BETA * int(sub[-1]) if sub.size else 0
+                if sub.size and (
+                    force == "fast"
+                    or _NS_DIRECT * float((n - 2 * sub).sum()) > _band_fast_cost(n, sub, k_sub)
+                ):  # else: a few m, left to the direct fallback
+                    s[:, retry], b[:, retry] = _band_rows(xr, sub, k_sub)
             s_all[sl, g0:g1] = s.T.astype(np.float64)
             b_all[sl, g0:g1] = b.T
         if fallback:

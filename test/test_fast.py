@@ -300,3 +300,62 @@ def test_many_batches_spectrum_summation_levels(monkeypatch) -> None:
     assert np.all(np.abs(s - ref) <= bound)
     s2, _ = oavar_sums_fast(x, ms)
     assert np.all(np.abs(s2 - ref) <= REL * ref)
+
+
+def test_last_band_folds_into_whole_record_form() -> None:
+    """The band holding n / 24 joins the whole-record form when n / m_lo <= 128."""
+    from allan_ros.fast import _BETA, _RHO
+
+    for n in (30_000, 514_000, 4_320_000):
+        ms = np.arange(1, (n - 1) // 2 + 1)
+        bands = _plan(n, ms)
+        whole = [b for b, big_k in bands if big_k == 0]
+        assert len(whole) == 1 and bands[-1][1] == 0
+        m_lo = int(whole[0][0])
+        # folded: the whole band starts at a band edge below n / 24 (n / m_lo <= rho beta)
+        assert m_lo - 1 < n // (3 * _BETA) and n <= _RHO * _BETA * (m_lo - 1)
+
+
+def test_folded_band_retried_in_blocks_where_whole_bound_fails(monkeypatch) -> None:
+    """Random walk: short m of the folded band fail the whole-record bound and are redone in
+    blocks (not directly); the result still equals the direct sum at every m."""
+    from allan_ros import fast
+
+    calls = []
+    real = fast._band_rows
+
+    def spy(xr, ms, big_k):
+        calls.append((int(ms[0]), int(ms[-1]), big_k))
+        return real(xr, ms, big_k)
+
+    monkeypatch.setattr(fast, "_band_rows", spy)
+    n = 30_000
+    x = make("random_walk", n, 1, 5)[:, 0]
+    s, _ = check_all_m(x)
+    whole_lo = next(lo for lo, _, big_k in calls if big_k == 0)
+    retried = [(lo, hi) for lo, hi, big_k in calls if big_k and lo >= whole_lo]
+    assert retried, calls
+    assert all(hi <= n // 24 for _, hi in retried)
+
+
+def test_folded_band_few_failing_m_go_direct(monkeypatch) -> None:
+    """When only a few m of the folded band fail the whole-record bound, the direct sum is
+    cheaper than a blocked band: no retry in blocks, the fallback takes them."""
+    from allan_ros import fast
+
+    calls = []
+    real = fast._band_rows
+
+    def spy(xr, ms, big_k):
+        calls.append((int(ms[0]), big_k))
+        return real(xr, ms, big_k)
+
+    monkeypatch.setattr(fast, "_band_rows", spy)
+    n = 30_000
+    x = make("random_walk", n, 1, 5)
+    ms = np.concatenate([[300, 301], np.arange(1300, 15_000, 7)])
+    s, _, _, direct, _ = _fast_impl(x, ms)
+    assert calls == [(300, 0)]  # one whole-record band, nothing redone in blocks
+    assert direct[:2].all()
+    ref = direct_reference(x, ms)
+    assert np.all(np.abs(s - ref) <= REL * ref)
