@@ -451,16 +451,10 @@ class SegmentTracker:
         return actions
 
     def _end_run(self, end: int, actions: list[SegmentAction]) -> None:
-        assert self.run_start is not None
-        stop = end - self.trim_samples
+        """The run ends at ``end``: commit what the window rule allows, then close it."""
+        self._progress(end, actions)
         if self.window_open:
-            if stop > self.committed:
-                actions.append(SegmentAction("extend", self.committed, stop))
-                self.committed = stop
             actions.append(SegmentAction("close", self.window_start, self.committed))
-        elif stop - self.run_start >= self.min_samples:
-            actions.append(SegmentAction("extend", self.run_start, stop))
-            actions.append(SegmentAction("close", self.run_start, stop))
         self.run_start = None
         self.window_open = False
 
