@@ -37,18 +37,22 @@ class Progress:
         """Redraw the bar for ``done`` out of ``total`` (at most every 2 %, and at 100 %)."""
         if not self.enabled:
             return
+        out = self.stream if self.stream is not None else sys.stderr
+        tty = bool(getattr(out, "isatty", lambda: False)())
+        step = 0.02 if tty else 0.10  # a log file gets one line per 10 %, a terminal a bar
         frac = min(1.0, done / self.total) if self.total > 0 else 1.0
-        if frac - self._last < 0.02 and frac < 1.0:
+        if frac - self._last < step and frac < 1.0:
             return
         if frac >= 1.0 and self._last >= 1.0:
             return
         self._last = frac
         bar = "#" * int(30 * frac)
         elapsed = time.perf_counter() - self._t0
-        out = self.stream if self.stream is not None else sys.stderr
-        out.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f} %  {elapsed:6.1f} s")
-        if frac >= 1.0:
-            out.write("\n")
+        line = f"{self.label} [{bar:<30}] {100 * frac:5.1f} %  {elapsed:6.1f} s"
+        if tty:
+            out.write("\r" + line + ("\n" if frac >= 1.0 else ""))
+        else:
+            out.write(line + "\n")
         out.flush()
 
     def callback(self, done: int, total: int) -> None:
