@@ -111,10 +111,11 @@ def test_driver_sim_publishes_rep145_imu_at_the_configured_rate(ros) -> None:
     assert np.median(dt) == pytest.approx(1 / 238.0, rel=0.02)
     late = dt[len(dt) // 2:]
     period = 1 / 238.0
-    # uniform stamps: 99 % of the steps within 5 % of the period (unsmoothed read times jitter by
-    # the 20 ms timer); a longer step is a real
-    # gap (samples lost on a loaded machine), which the driver must then have counted
-    assert np.percentile(np.abs(late - np.median(late)), 99) < 0.05 * period
+    # uniform stamps: 95 % of the steps within 10 % of the period. Stamping with read times
+    # would jump by the 20 ms timer's jitter at every read (every ~5th step); the stamp PLL
+    # itself is pinned to 1e-4 of a period in test_lsm9ds1 (here it is still locking in).
+    # A longer step is a real gap (samples lost on a loaded machine), which must be counted.
+    assert np.percentile(np.abs(late - np.median(late)), 95) < 0.10 * period
     if np.any(dt > 1.5 * period):
         c = node.driver.counters
         lost_in_transport = node.published - len(imu)  # best-effort QoS may drop
