@@ -52,13 +52,39 @@ whole-record bound fails are redone in blocks.
 
 Error bound (per ``m`` and column, summed over blocks), with ``E = sum z^2`` of the block::
 
-    |dS| <= SAFETY * ( 10 e_fft + 4 e_H + 4 e_G + 12 g_P E + 8 u M + e_det ),
+    |dS| <= SAFETY * ( 10 e_fft + 4 e_H + 4 e_G + e_sq + e_comb + e_det ),
     e_fft = C_FFT u sqrt(log2 n_fft) sqrt(E_U E_V) (FFT correlation, C_FFT = 2)
     e_H   = u (B + C_FFT sum_levels sqrt(log2 2h)) E_h  (divide and conquer)  or
-            u (min(m, 128) + 24 + log2 m) E_h      (blocked dot products, pairwise total)
-    g_P   = u (levels (b + 1) + 2)                 (blocked prefix sums of z^2, b = 32)
-    M     = |squares| + 8|C(m)| + 4|H| + 4|G| + 2|C(2m)|       (rounding of the combination)
+            u (min(m, 128) + 24 + log2 m) E_2m / 2 (blocked dot products, pairwise total)
     e_det = 2 sqrt(S D) + D,  D = 72 u^2 (E_1 + E_2)          (rounding of the detrending)
+
+with ``E_h`` the energy of the head window of the longest ``m`` and ``E_2m = sum_{i<2m} z_i^2``
+the energy of the window of that ``m`` (``sum_{i<m} |z_i z_{i+m}| <= E_2m / 2`` by AM-GM; read
+off the prefix sums below, plus their own error).
+
+The sums of squares (``e_sq``). Whole record: the squares are formed and prefix-summed in
+``longdouble`` (80-bit x87 on x86-64 Linux, ``u_ld = 2^-64``; the float64 ``z`` converts
+exactly, each square is within ``u_ld z_i^2``), in levels of ``b = 32`` sequential additions,
+so every prefix value is within ``g_P E``, ``g_P = u_ld (levels (b + 1) + 2)`` (Higham
+ch. 4, ``gamma_k <= (k + 1) u`` for ``k u << 1``). ``[squares]`` takes 11 prefix values
+(weights 1 + 1 + 4 + 4 + 1) and 5 longdouble operations on partial results ``<= 6 E``::
+
+    e_sq = 12 g_P E + 32 u_ld E              (~0.8 u E at N = 4e6; was 12 g_P E ~ 1700 u E
+                                              with float64 prefix sums)
+
+Blocks: ``[squares] = 6 E_U + B(2m) + 4 B(m) - A(2m) - 4 A(m)`` with ``E_U = sum_{i<K} z_i^2``
+(blocked dot product, within ``g_dot E_U``, ``g_dot = u (128 + 24 + log2 K)``) and ``A``, ``B``
+the float64 prefix sums of ``z[:2 m_hi]^2`` and ``z[K:]^2`` (within ``g_A A_tot``, ``g_B B_tot``,
+``g = u (depth + 2)``); the combination is in longdouble::
+
+    e_sq = 6 g_dot E_U + 5 g_A A_tot + 5 g_B B_tot + 64 u_ld E_V
+
+(was ``(16 (max(g_A, g_B) + g_dot) + 96 u) E_V``). The final combination of the terms is in
+longdouble from float64 inputs: ``e_comb = 8 u_ld M + u M_c`` (whole record) or
+``u_ld (n_b + n_batch + 8) M + u M_c`` (blocks: the sums over the blocks are sequential), with
+``M = |squares| + 8|C(m)| + 4|H| + 4|G| + 2|C(2m)|`` and ``M_c = M - |squares|`` (a last
+rounding of each float64 input, on top of its own bound). ``u_ld`` is read from
+``np.finfo(np.longdouble)``, so the bound stays valid where ``longdouble`` is float64.
 
 ``SAFETY = 4``. The FFT term is calibrated rather than worst case: Higham's norm-wise bound
 (ch. 24) grows like ``u log2(n)``, but the measured error of the correlations on detrended
@@ -91,6 +117,8 @@ from numpy.lib.stride_tricks import as_strided
 __all__ = ["oavar_sums_fast"]
 
 _U = 2.0**-53  # unit roundoff of float64
+_LD = np.longdouble
+_U_LD = float(np.finfo(_LD).eps) / 2.0  # unit roundoff of longdouble (2^-64 on x86-64 Linux)
 _C_FFT = 2.0  # FFT correlation error / (u E sqrt(log2 n_fft)); observed <= 1.2 (n 1e3..1e6)
 _SAFETY = 4.0
 _TOL = 1e-10  # bound / S above which the direct sum is used
@@ -298,7 +326,7 @@ def _cumsum_rows(a: np.ndarray) -> tuple[np.ndarray, int]:
     if n <= b:
         return np.cumsum(a, axis=1), n
     nb = -(-n // b)
-    buf = np.zeros((r, nb * b))
+    buf = np.zeros((r, nb * b), dtype=a.dtype)
     buf[:, :n] = a
     blk = buf.reshape(r, nb, b)
     np.cumsum(blk, axis=2, out=blk)
@@ -308,17 +336,21 @@ def _cumsum_rows(a: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def _prefix_sq(z: np.ndarray) -> tuple[np.ndarray, float]:
-    """Prefix sums ``P[:, k] = sum_{i<k} z[:, i]^2`` (r, n+1) and their error factor ``g``.
+    """Prefix sums ``P[:, k] = sum_{i<k} z[:, i]^2`` (r, n+1) in longdouble and their error
+    factor ``g``: every entry is within ``g * P[:, -1]`` of the exact prefix sum.
 
-    Every entry is within ``g * P[:, -1]`` of the exact prefix sum of the computed squares.
+    The squares are formed in longdouble (the float64 ``z`` converts exactly; each square is
+    within ``u_ld z_i^2``) and summed by :func:`_cumsum_rows` (at most ``depth`` sequential
+    additions per entry, Higham ch. 4: ``|error| <= gamma_depth sum z_i^2``), so that
+    ``g = u_ld (depth + 2)`` (the ``+ 2`` covers the squares and ``gamma`` vs ``depth u``).
     """
     r, n = z.shape
-    p = np.empty((r, n + 1))
+    p = np.empty((r, n + 1), dtype=_LD)
     p[:, 0] = 0.0
-    np.multiply(z, z, out=p[:, 1:])
+    np.multiply(z, z, out=p[:, 1:], dtype=_LD)
     cs, depth = _cumsum_rows(p[:, 1:])
     p[:, 1:] = cs
-    return p, _U * (depth + 2)
+    return p, _U_LD * (depth + 2)
 
 
 def _heads_dc(z: np.ndarray, lmax: int) -> tuple[np.ndarray, float]:
@@ -386,11 +418,17 @@ def _dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return blk.sum(axis=1) + np.einsum("ij,ij->i", a[:, w:], b[:, w:])
 
 
-def _heads(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Head sums ``sum_{i<m} z_i z_{i+m}`` (r, k) for sorted ``ms`` and their error bounds."""
+def _heads(
+    z: np.ndarray, ms: np.ndarray, e_pref: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Head sums ``sum_{i<m} z_i z_{i+m}`` (r, k) for sorted ``ms`` and their error bounds.
+
+    ``e_pref`` (r, k), optional: upper bounds of ``sum_{i<2m} z_i^2`` per ``m``. The blocked
+    dot products then use ``sum_{i<m} |z_i z_{i+m}| <= e_pref / 2`` (AM-GM) instead of the
+    energy of ``z[:, :2 m_hi]``; the divide and conquer keeps the global bound.
+    """
     r = z.shape[0]
     lmax = int(ms[-1])
-    energy = np.einsum("ij,ij->i", z[:, : 2 * lmax], z[:, : 2 * lmax])
     big_m = max(_BASE, 1 << lmax.bit_length())
     cost_dc = _NS_DC * big_m * max(1.0, math.log2(big_m)) ** 2 / 4.0
     cost_direct = _NS_DOT * float(ms.sum())
@@ -399,7 +437,11 @@ def _heads(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         for i, m in enumerate(ms.tolist()):
             out[:, i] = _dot_rows(z[:, :m], z[:, m : 2 * m])
         g = _U * (np.minimum(ms, _DOT_BLOCK) + 24.0 + np.log2(ms.astype(np.float64)))
+        if e_pref is not None:
+            return out, 0.5 * e_pref * g[None, :]
+        energy = np.einsum("ij,ij->i", z[:, : 2 * lmax], z[:, : 2 * lmax])
         return out, energy[:, None] * g[None, :]
+    energy = np.einsum("ij,ij->i", z[:, : 2 * lmax], z[:, : 2 * lmax])
     hh, g0 = _heads_dc(z, lmax)
     return hh[:, ms], np.broadcast_to((g0 * energy)[:, None], (r, ms.size))
 
@@ -408,8 +450,11 @@ def _heads(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _combine(sq, c_m, c_2m, h1, h2, sign2):
-    """S = sq - 8 c_m + 4 h1 + sign2 * 4 h2 + 2 c_2m in extended precision; magnitude sum."""
-    ld = np.longdouble
+    """S = sq - 8 c_m + 4 h1 + sign2 * 4 h2 + 2 c_2m in extended precision.
+
+    Returns S, the magnitude sum ``|sq| + 8|c_m| + 4|h1| + 4|h2| + 2|c_2m|`` and the part of
+    it without ``|sq|`` (float64)."""
+    ld = _LD
     s = (
         sq.astype(ld)
         - 8 * c_m.astype(ld)
@@ -417,8 +462,8 @@ def _combine(sq, c_m, c_2m, h1, h2, sign2):
         + (4 * sign2) * h2.astype(ld)
         + 2 * c_2m.astype(ld)
     )
-    mag = np.abs(sq) + 8 * np.abs(c_m) + 4 * np.abs(h1) + 4 * np.abs(h2) + 2 * np.abs(c_2m)
-    return s, mag
+    mag_c = 8 * np.abs(c_m) + 4 * np.abs(h1) + 4 * np.abs(h2) + 2 * np.abs(c_2m)
+    return s, np.abs(sq).astype(np.float64) + mag_c, mag_c
 
 
 def _det_bound(s: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -483,12 +528,18 @@ def _whole_form(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     r, n = z.shape
     d = _detrend_rows(z)
     p, g_p = _prefix_sq(z)
-    energy = p[:, -1].copy()
+    energy = p[:, -1].astype(np.float64)
+    # longdouble: 11 prefix values (weights 1+1+4+4+1), each within g_p E, and 5 longdouble
+    # operations on partial results <= 6 E (<= 32 u_ld E)
     sq = (p[:, n][:, None] - p[:, 2 * ms]) + 4 * (p[:, n - ms] - p[:, ms]) + p[:, n - 2 * ms]
+    # energies of the head windows z[:2m] and z[n-2m:] (upper bounds: + g_p E)
+    slack = (2.0 * g_p * energy)[:, None]
+    e_hd = p[:, 2 * ms].astype(np.float64) + slack
+    e_tl = (p[:, n][:, None] - p[:, n - 2 * ms]).astype(np.float64) + slack
     del p
     m_hi = int(ms[-1])
-    hd, e_h = _heads(z, ms)
-    tl, e_t = _heads(np.ascontiguousarray(z[:, n - 2 * m_hi :][:, ::-1]), ms)
+    hd, e_h = _heads(z, ms, e_hd)
+    tl, e_t = _heads(np.ascontiguousarray(z[:, n - 2 * m_hi :][:, ::-1]), ms, e_tl)
     if n > _AC_MIN:
         rr = np.stack([_autocorr_blocked(z[i], 2 * m_hi) for i in range(r)])
         del z
@@ -509,13 +560,14 @@ def _whole_form(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         del pw
         rr = rr[:, : 2 * m_hi + 1] / nfft
         e_fft = _C_FFT * _U * math.sqrt(math.log2(nfft)) * energy
-    s, mag = _combine(sq, rr[:, ms], rr[:, 2 * ms], hd, tl, +1)
+    s, mag, mag_c = _combine(sq, rr[:, ms], rr[:, 2 * ms], hd, tl, +1)
     bound = (
         10 * e_fft[:, None]
         + 4 * e_h
         + 4 * e_t
-        + 12 * g_p * energy[:, None]
-        + 8 * _U * mag
+        + (12 * g_p + 32 * _U_LD) * energy[:, None]
+        + 8 * _U_LD * mag
+        + _U * mag_c
         + _det_bound(s, d)
     )
     return s, _SAFETY * bound
@@ -603,7 +655,8 @@ def _block_band(xr: np.ndarray, ms: np.ndarray,
         part = np.zeros(nspec, dtype=np.complex128)
         npart = 0
         rest = np.zeros(k, dtype=ld)  # sum over blocks of squares + 4 H - 4 G
-        mag = np.zeros(k)
+        mag = np.zeros(k)  # magnitudes of the float64 heads and correlations
+        mag_sq = np.zeros(k)  # magnitudes of the longdouble squares
         e_rest = np.zeros(k)  # head and prefix error bounds, summed over blocks
         e_xc = 0.0  # sum over blocks of sqrt(E_U E_V)
         d_tot = 0.0
@@ -619,17 +672,31 @@ def _block_band(xr: np.ndarray, ms: np.ndarray,
             cs_b, dep_b = _cumsum_rows(sq_a)
             e_u = _dot_rows(z[:, :big_k], z[:, :big_k])
             e_v = e_u + cs_b[:, -1]
-            g_p = _U * (max(dep_a, dep_b) + 2) + g_dot
+            g_a = _U * (dep_a + 2)
+            g_b = _U * (dep_b + 2)
             a1, a2 = cs_a[:, ms - 1], cs_a[:, 2 * ms - 1]
             b1, b2 = cs_b[:, ms - 1], cs_b[:, 2 * ms - 1]
-            sq = 6.0 * e_u[:, None] + b2 + 4.0 * b1 - a2 - 4.0 * a1
-            h1, e_h1 = _heads(z, ms)
-            h2, e_h2 = _heads(z[:, big_k:], ms)
-            rest += (sq.astype(ld) + 4.0 * h1.astype(ld) - 4.0 * h2.astype(ld)).sum(axis=0)
-            mag += (np.abs(sq) + 4.0 * np.abs(h1) + 4.0 * np.abs(h2)).sum(axis=0)
-            e_rest += (4.0 * e_h1 + 4.0 * e_h2 + (16.0 * g_p + 96.0 * _U) * e_v[:, None]).sum(
-                axis=0
+            # combined in longdouble (exact conversions, 4 operations on values <= 16 e_v)
+            sq = (
+                6.0 * e_u.astype(ld)[:, None]
+                + b2.astype(ld)
+                + 4.0 * b1.astype(ld)
+                - a2.astype(ld)
+                - 4.0 * a1.astype(ld)
             )
+            tot_a = cs_a[:, -1] * (1.0 + g_a)
+            tot_b = cs_b[:, -1] * (1.0 + g_b)
+            e_sq = 6.0 * g_dot * e_u + 5.0 * g_a * tot_a + 5.0 * g_b * tot_b
+            slack_a = (g_a * tot_a)[:, None]
+            slack_b = (g_b * tot_b)[:, None]
+            h1, e_h1 = _heads(z, ms, a2 + slack_a)
+            h2, e_h2 = _heads(z[:, big_k:], ms, b2 + slack_b)
+            rest += (sq + 4.0 * h1.astype(ld) - 4.0 * h2.astype(ld)).sum(axis=0)
+            mag_sq += np.abs(sq).astype(np.float64).sum(axis=0)
+            mag += (4.0 * np.abs(h1) + 4.0 * np.abs(h2)).sum(axis=0)
+            e_rest += (
+                4.0 * e_h1 + 4.0 * e_h2 + (e_sq + 64.0 * _U_LD * e_v)[:, None]
+            ).sum(axis=0)
             e_xc += float(np.sqrt(e_u * e_v).sum())
             # cross spectra of the blocks, summed
             ub = ubuf[:q]
@@ -660,7 +727,10 @@ def _block_band(xr: np.ndarray, ms: np.ndarray,
         bound = (
             10.0 * gamma * e_xc
             + e_rest
-            + 8.0 * _U * mag
+            # longdouble combination and sum over blocks (<= nb + nbatch + 8 sequential
+            # operations), float64 inputs
+            + _U_LD * (nb + nbatch + 8.0) * (mag + mag_sq)
+            + _U * mag
             + 2.0 * np.sqrt(sp * d_tot)  # Cauchy-Schwarz over the blocks
             + d_tot
         )

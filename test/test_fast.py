@@ -359,3 +359,77 @@ def test_folded_band_few_failing_m_go_direct(monkeypatch) -> None:
     assert direct[:2].all()
     ref = direct_reference(x, ms)
     assert np.all(np.abs(s - ref) <= REL * ref)
+
+
+def test_longdouble_prefix_sums_of_squares_and_their_bound() -> None:
+    """The prefix sums of z^2 are longdouble, within g * total of the exact sums, and their
+    bound term 12 g E of the whole-record form is below u E (it was ~1700 u E in float64)."""
+    from fractions import Fraction
+
+    from allan_ros.fast import _U, _U_LD, _prefix_sq
+
+    rng = np.random.default_rng(101)
+    n = 3000
+    z = rng.standard_normal((2, n)) * np.array([[1.0], [1e6]])
+    z[1, ::7] *= 1e-9  # wide dynamic range
+    p, g = _prefix_sq(z)
+    assert p.dtype == np.longdouble and p.shape == (2, n + 1)
+    assert g <= 200 * _U_LD
+    if np.finfo(np.longdouble).nmant >= 63:  # 80-bit x87 extended precision
+        assert 12 * g < _U
+    for r in range(2):
+        exact = Fraction(0)
+        for k in range(n + 1):
+            if k in (0, 1, 31, 32, 33, 1024, 1025, n - 1, n):
+                err = abs(Fraction(*p[r, k].as_integer_ratio()) - exact)
+                assert err <= Fraction(g) * Fraction(*p[r, n].as_integer_ratio()), (r, k)
+            if k < n:
+                exact += Fraction(z[r, k]) ** 2
+
+
+def test_per_m_head_bound_is_valid_and_tighter() -> None:
+    """Blocked dot-product head sums with the per-m energies sum_{i<2m} z_i^2 (AM-GM)."""
+    from fractions import Fraction
+
+    from allan_ros.fast import _heads
+
+    rng = np.random.default_rng(102)
+    z = np.cumsum(rng.standard_normal((1, 4000)), axis=1)
+    ms = np.array([1, 5, 130, 700, 1999])
+    e_pref = np.array([[z[0, : 2 * m] @ z[0, : 2 * m] for m in ms]]) * (1 + 1e-12)
+    h_glob, b_glob = _heads(z, ms)
+    h, b = _heads(z, ms, e_pref)
+    np.testing.assert_array_equal(h, h_glob)
+    assert np.all(b <= b_glob) and b[0, 0] < 1e-3 * b_glob[0, 0]
+    for i, m in enumerate(ms.tolist()):
+        exact = sum(Fraction(z[0, j]) * Fraction(z[0, j + m]) for j in range(m))
+        assert abs(Fraction(h[0, i]) - exact) <= Fraction(b[0, i])
+
+
+def test_tight_bound_accepts_the_whole_record_form_on_drifting_data(monkeypatch) -> None:
+    """Gyro-like angle (white + rate random walk + bias, as in bench/): with the longdouble
+    prefix sums and per-m head bounds, the whole-record form is accepted at every m of the
+    folded band (no retry in blocks); the raw result is within its bound at every m."""
+    from allan_ros import fast
+
+    calls = []
+    real = fast._band_rows
+
+    def spy(xr, ms, big_k):
+        calls.append((int(ms[0]), big_k))
+        return real(xr, ms, big_k)
+
+    monkeypatch.setattr(fast, "_band_rows", spy)
+    rng = np.random.default_rng(103)
+    n = 200_000
+    rate = 0.08 * rng.standard_normal(n) + np.cumsum(rng.standard_normal(n)) * 3e-5 + 1.0
+    x = dyadic_angle((rate - rate.mean())[:, None], q=26)
+    ms = np.unique(np.round(np.logspace(0, np.log10((n - 1) // 2), 300)).astype(np.int64))
+    s, _, bound, direct, _ = _fast_impl(x, ms, fallback=False, force="fast")
+    ref = direct_reference(x, ms)
+    assert np.all(np.abs(s - ref) <= bound)
+    whole = [lo for lo, big_k in calls if big_k == 0]
+    assert len(whole) == 1
+    assert all(big_k == 0 or lo < whole[0] for lo, big_k in calls)  # no retry in blocks
+    sel = ms >= whole[0]
+    assert np.all(bound[sel][:-1] <= 1e-10 * s[sel][:-1])
