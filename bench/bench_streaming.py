@@ -22,21 +22,13 @@ import resource
 import time
 
 import numpy as np
+from _common import rss_mb
 
 from allan_ros.streaming import StreamingAnalyzer, StreamingConfig, accumulator_bytes
 
 BASE_RSS = 0.0
 FS = 952.0
 G = 9.80665
-
-
-def rss_mb() -> float:
-    """Current resident set size [MB] (Linux /proc)."""
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
 
 
 def peak_rss_mb() -> float:

@@ -18,20 +18,12 @@ import argparse
 import time
 
 import numpy as np
+from _common import rss_mb
 
 from allan_ros.streaming import StreamingAnalyzer, StreamingConfig
 
 FS = 952.0
 BLOCK_S = 100.0
-
-
-def rss_mb() -> float:
-    """Current resident set size [MB] (Linux /proc)."""
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
 
 
 def block(k: int, rng: np.random.Generator, t0: float) -> tuple[np.ndarray, ...]:

@@ -28,8 +28,8 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from allan_ros.allan import oadev_from_sums  # noqa: E402
 from allan_ros.nodes.analyzer_node import AllanAnalyzerNode  # noqa: E402
-from allan_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
-from allan_ros.nodes.driver_node import LSM9DS1DriverNode, to_time  # noqa: E402
+from allan_ros.nodes.common import LATCHED_QOS, SENSOR_QOS, to_time  # noqa: E402
+from allan_ros.nodes.driver_node import LSM9DS1DriverNode  # noqa: E402
 from allan_ros.nodes.messages import unpack  # noqa: E402
 from allan_ros.samples import ImuSamples  # noqa: E402
 from allan_ros.segments import static_segments  # noqa: E402

@@ -47,10 +47,12 @@ from allan_ros.nodes.common import (
     Param,
     declare,
     diagnostic_array,
+    diagonal_covariance,
     reject_read_only,
     run,
     status,
     strip_help,
+    to_time,
 )
 from allan_ros.nodes.messages import curve_msg, noise_msg
 from allan_ros.report import write_outputs
@@ -179,8 +181,8 @@ class AllanAnalyzerNode(Node):
             out.orientation_covariance = list(msg.orientation_covariance)
             out.angular_velocity = w
             out.linear_acceleration = a
-            out.angular_velocity_covariance = _diag3(self._white_var["gyro"])
-            out.linear_acceleration_covariance = _diag3(self._white_var["accel"])
+            out.angular_velocity_covariance = diagonal_covariance(self._white_var["gyro"])
+            out.linear_acceleration_covariance = diagonal_covariance(self._white_var["accel"])
             self.pub_republish.publish(out)
 
     def _on_batch(self) -> None:
@@ -200,7 +202,7 @@ class AllanAnalyzerNode(Node):
             if isinstance(ev, StopEvent):
                 self.last_stop = ev
                 msg = Vector3Stamped()
-                msg.header.stamp = _to_time(ev.t_end)
+                msg.header.stamp = to_time(ev.t_end)
                 msg.header.frame_id = "imu_link"
                 msg.vector.x, msg.vector.y, msg.vector.z = (float(x) for x in ev.gyro_mean)
                 self.pub_bias.publish(msg)
@@ -249,8 +251,8 @@ class AllanAnalyzerNode(Node):
         cov.header.stamp = self.get_clock().now().to_msg()
         cov.header.frame_id = "imu_link"
         cov.orientation_covariance[0] = -1.0
-        cov.angular_velocity_covariance = _diag3(self._white_var["gyro"])
-        cov.linear_acceleration_covariance = _diag3(self._white_var["accel"])
+        cov.angular_velocity_covariance = diagonal_covariance(self._white_var["gyro"])
+        cov.linear_acceleration_covariance = diagonal_covariance(self._white_var["accel"])
         self.pub_cov.publish(cov)
 
     # ------------------------------------------------------------------ health
@@ -340,20 +342,8 @@ class AllanAnalyzerNode(Node):
         super().destroy_node()
 
 
-def _to_time(t: float) -> Any:
-    from builtin_interfaces.msg import Time
-
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def _or_nan(v: Any) -> float:
     return math.nan if v is None else float(v)
-
-
-def _diag3(var: np.ndarray) -> list[float]:
-    v = [0.0 if not math.isfinite(x) else float(x) for x in var]
-    return [v[0], 0.0, 0.0, 0.0, v[1], 0.0, 0.0, 0.0, v[2]]
 
 
 def _fmt(value: Any, identifiable: Any) -> str:

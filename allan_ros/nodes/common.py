@@ -7,12 +7,14 @@ names and defaults (``test/test_nodes_config.py`` pins that).
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -116,6 +118,19 @@ def status(name: str, hardware_id: str, level: bytes | int, message: str,
     st.message = message
     st.values = [KeyValue(key=str(k), value=_text(v)) for k, v in values]
     return st
+
+
+def to_time(t: float) -> Time:
+    """Seconds (float) to builtin_interfaces/Time, rounding to the nanosecond."""
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def diagonal_covariance(variances: Sequence[float]) -> list[float]:
+    """Row-major 3x3 covariance with ``variances`` on the diagonal; a non-finite variance
+    becomes 0 (all zeros means "unknown" in sensor_msgs)."""
+    v = [float(x) if math.isfinite(float(x)) else 0.0 for x in variances]
+    return [v[0], 0.0, 0.0, 0.0, v[1], 0.0, 0.0, 0.0, v[2]]
 
 
 def _text(v: Any) -> str:

@@ -13,7 +13,6 @@ import sys
 import time
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField, Temperature
@@ -35,10 +34,12 @@ from allan_ros.nodes.common import (
     StartupError,
     declare,
     diagnostic_array,
+    diagonal_covariance,
     reject_read_only,
     run,
     status,
     strip_help,
+    to_time,
 )
 from allan_ros.synth import NoiseSpec
 
@@ -116,12 +117,6 @@ def driver_config(values: dict) -> DriverConfig:
         bandwidth=int(values["gyro_bandwidth"]), frame_id=str(values["frame_id"]),
         burst_samples=int(values["burst_samples"]),
     )
-
-
-def to_time(t: float) -> Time:
-    """Seconds (float) to builtin_interfaces/Time, rounding to the nanosecond."""
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 class LSM9DS1DriverNode(Node):
@@ -216,8 +211,8 @@ class LSM9DS1DriverNode(Node):
         if n == 0:
             return
         v = self.values
-        cov_g = _diag(v["angular_velocity_stddev"])
-        cov_a = _diag(v["linear_acceleration_stddev"])
+        cov_g = diagonal_covariance([v["angular_velocity_stddev"] ** 2] * 3)
+        cov_a = diagonal_covariance([v["linear_acceleration_stddev"] ** 2] * 3)
         gyro = imu.gyro.tolist()
         accel = imu.accel.tolist()
         for i, t in enumerate(imu.t.tolist()):
@@ -235,7 +230,7 @@ class LSM9DS1DriverNode(Node):
         self._diag_samples += n
 
     def _publish_mag(self, t: np.ndarray, mag: np.ndarray) -> None:
-        cov = _diag(self.values["magnetic_field_stddev"])
+        cov = diagonal_covariance([self.values["magnetic_field_stddev"] ** 2] * 3)
         for ti, b in zip(t.tolist(), mag.tolist()):
             msg = MagneticField()
             msg.header.frame_id = self.cfg.frame_id
@@ -265,11 +260,6 @@ class LSM9DS1DriverNode(Node):
                   ("device", self.device)] + sorted(c.items())
         st = status("lsm9ds1_driver: imu", self.hardware_id, level, message, values)
         self.pub_diag.publish(diagnostic_array(self, [st]))
-
-
-def _diag(stddev: float) -> list[float]:
-    var = float(stddev) ** 2
-    return [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var]
 
 
 def main(argv: list[str] | None = None) -> int:
