@@ -126,7 +126,9 @@ def day(hours: float) -> None:
     res = an.gyro_result()
     print(f"CPU {cpu:.1f} s, wall {wall:.1f} s for {fed} samples "
           f"({cpu / fed * 1e6:.2f} us/sample in big batches)")
-    print(f"RSS: after 2500 s {rss_after_fill:.1f} MB, at the end {rss_mb():.1f} MB, "
+    filled = "n/a (run shorter than 2500 s)" if rss_after_fill is None else \
+        f"{rss_after_fill:.1f} MB"
+    print(f"RSS: after 2500 s {filled}, at the end {rss_mb():.1f} MB, "
           f"peak {peak_rss_mb():.1f} MB")
     if res is not None:
         i = int(np.argmin(np.abs(res.tau - 1.0)))
