@@ -27,33 +27,47 @@ plus short "head" sums ``H(m) = sum_{i<m} z_i z_{i+m}``:
 
       S = [squares] - 8 R(m) + 4 H(m) + 4 T(m) + 2 R(2m).
 
+  Lags above a cost-chosen cut (:func:`_lag_cut`; dense grids) are dot products instead, so
+  that the FFT needs only ``n + cut`` points rather than ``2 n``.
+
 * Fixed-length block (``J = K`` with ``z`` holding ``K + 2 m_hi`` samples), with
-  ``C(L) = sum_{i<K} z_i z_{i+L}`` (one FFT cross-correlation) and ``G(m)`` the head sum of
-  ``z[K:]``::
+  ``C(L) = sum_{i<K} z_i z_{i+L}`` (one FFT cross-correlation; ``C(0) = E_U = sum_{i<K}
+  z_i^2``) and ``G(m)`` the head sum of ``z[K:]``::
 
       S = [squares] - 8 C(m) + 4 H(m) - 4 G(m) + 2 C(2m).
 
 Head sums for many ``m`` at once come from a divide-and-conquer of FFT correlations over the
 dyadic blocks of the ``(i, m)`` triangle ``i < m`` (``O(M log^2 M)`` for all ``m <= M``), or
-from direct dot products when only a few ``m`` are wanted.
+from direct dot products when only a few ``m`` are wanted. Over the blocks of a band they
+telescope: the tail ``G_b`` of block ``b`` and the head ``H_{b+1}`` of the next one cover the
+same samples, detrended with two different lines, so ``G_b - H_{b+1}`` follows from prefix
+sums and the (fitted) line difference in ``O(1)`` per ``m`` (:func:`_junctions`); only the
+first head and the last tail of a band are dot products.
 
 Conditioning. The expansion cancels terms of size ``sum z^2`` down to ``S``. Two exact steps
 keep ``sum z^2`` small: (1) a straight line is removed from every block (a second difference
 annihilates a line). The subtracted line ``a + b j`` is built on a power-of-two grid so that
 every value of it is exactly representable; the only rounding is then that of
 ``fl(x_j - line_j)``, at most ``u |z_j|`` (``u = 2^-53``). Two passes remove the slope to
-working precision even under a bias of ``1e4`` times the noise. (2) The averaging factors are
-processed in bands ``(m_hi/16, m_hi]``; each band works on blocks of ``K = 8 m_hi`` samples
-(the remainder of ``2 m_hi + 1 .. K + 2 m_hi`` samples, and every ``m > N / 24``, in the
-whole-record form), so that ``sum z^2 / S`` stays bounded independently of the record length
-for the usual power-law noises. The band holding ``N / 24`` joins the whole-record form when
-``N / m <= 128`` over it (the ratio ``K / m`` within the blocked bands); those of its ``m`` whose
-whole-record bound fails are redone in blocks.
+working precision even under a bias of ``1e4`` times the noise. (2) Short averaging factors
+work on short blocks: ``m <= 256`` on blocks of ``K = 8 m_hi`` samples (white noise dominates
+the shortest averaging times of every IMU), every longer ``m`` on the whole record; where the
+bound then fails (drifting data: ``sum z^2 / S`` of the whole record grows with ``N / m``),
+those ``m`` are redone in blocks sized by the data: a band reaches down from its longest
+``m`` as far as the bound predicted for its block length (from the energy of the record cut
+into detrended blocks of that length) allows, at least by a factor of 16
+(:func:`_retry_groups`); the remainder of ``2 m_hi + 1 .. K + 2 m_hi`` samples of a blocked
+band is in the whole-record form.
 
 Error bound (per ``m`` and column, summed over blocks), with ``E = sum z^2`` of the block::
 
-    |dS| <= SAFETY * ( 10 e_fft + 4 e_H + 4 e_G + e_sq + e_comb + e_det ),
-    e_fft = C_FFT u sqrt(log2 n_fft) sqrt(E_U E_V) (FFT correlation, C_FFT = 2)
+    |dS| <= SAFETY * ( w e_fft + 4 e_H + 4 e_G + 4 e_J + e_sq + e_comb + e_det ),
+    e_fft = C_FFT u sqrt(log2 n_fft) sqrt(E_U E_V) (FFT correlation, C_FFT = 2;
+            blocks: plus u (log2 n_b + 2 log2 n_batch + 3) for the pairwise sum of the
+            cross spectra; weight w = 6 + 8 + 2 for C(0), C(m), C(2m); whole record:
+            w = 8 + 2, a lag beyond the cut a dot product, u (128 + 24 + log2 L) sqrt(E E'))
+    e_J   = (4 g_c + 16 u)(|a| + 3 |b| m) sqrt(2 m E_2m) + 2 sqrt(E'_2m) e + 3 e^2 per junction
+            (prefix sums; the residual e of the fitted line difference, computed)
     e_H   = u (B + C_FFT sum_levels sqrt(log2 2h)) E_h  (divide and conquer)  or
             u (min(m, 128) + 24 + log2 m) E_2m / 2 (blocked dot products, pairwise total)
     e_det = 2 sqrt(S D) + D,  D = 72 u^2 (E_1 + E_2)          (rounding of the detrending)
@@ -62,28 +76,31 @@ with ``E_h`` the energy of the head window of the longest ``m`` and ``E_2m = sum
 the energy of the window of that ``m`` (``sum_{i<m} |z_i z_{i+m}| <= E_2m / 2`` by AM-GM; read
 off the prefix sums below, plus their own error).
 
-The sums of squares (``e_sq``). Whole record: the squares are formed and prefix-summed in
+The sums of squares (``e_sq``). Whole record: the squares are formed and summed in
 ``longdouble`` (80-bit x87 on x86-64 Linux, ``u_ld = 2^-64``; the float64 ``z`` converts
-exactly, each square is within ``u_ld z_i^2``), in levels of ``b = 32`` sequential additions,
-so every prefix value is within ``g_P E``, ``g_P = u_ld (levels (b + 1) + 2)`` (Higham
+exactly, each square is within ``u_ld z_i^2``): block sums of ``b = 32`` squares, prefix sums
+of the block sums in levels of ``b`` sequential additions, plus the partial block of each of
+the ``4 k + 1`` prefix values wanted (the record itself is never copied to longdouble), so
+every prefix value is within ``g_P E``, ``g_P = u_ld (levels (b + 1) + 2 b + 4)`` (Higham
 ch. 4, ``gamma_k <= (k + 1) u`` for ``k u << 1``). ``[squares]`` takes 11 prefix values
 (weights 1 + 1 + 4 + 4 + 1) and 5 longdouble operations on partial results ``<= 6 E``::
 
-    e_sq = 12 g_P E + 32 u_ld E              (~0.8 u E at N = 4e6; was 12 g_P E ~ 1700 u E
+    e_sq = 12 g_P E + 32 u_ld E              (~0.9 u E at N = 4e6; was 12 g_P E ~ 1700 u E
                                               with float64 prefix sums)
 
-Blocks: ``[squares] = 6 E_U + B(2m) + 4 B(m) - A(2m) - 4 A(m)`` with ``E_U = sum_{i<K} z_i^2``
-(blocked dot product, within ``g_dot E_U``, ``g_dot = u (128 + 24 + log2 K)``) and ``A``, ``B``
-the float64 prefix sums of ``z[:2 m_hi]^2`` and ``z[K:]^2`` (within ``g_A A_tot``, ``g_B B_tot``,
-``g = u (depth + 2)``); the combination is in longdouble::
+Blocks: ``[squares] = 6 E_U + B(2m) + 4 B(m) - A(2m) - 4 A(m)`` with ``E_U = C(0)`` (taken
+from the correlation, so under its bound) and ``A``, ``B`` the float64 prefix sums of
+``z[:2 m_hi]^2`` and ``z[K:]^2`` (within ``g_A A_tot``, ``g_B B_tot``, ``g = u (depth + 2)``);
+the combination is in longdouble::
 
-    e_sq = 6 g_dot E_U + 5 g_A A_tot + 5 g_B B_tot + 64 u_ld E_V
+    e_sq = 5 g_A A_tot + 5 g_B B_tot + 64 u_ld E_V
 
-(was ``(16 (max(g_A, g_B) + g_dot) + 96 u) E_V``). The final combination of the terms is in
-longdouble from float64 inputs: ``e_comb = 8 u_ld M + u M_c`` (whole record) or
-``u_ld (n_b + n_batch + 8) M + u M_c`` (blocks: the sums over the blocks are sequential), with
-``M = |squares| + 8|C(m)| + 4|H| + 4|G| + 2|C(2m)|`` and ``M_c = M - |squares|`` (a last
-rounding of each float64 input, on top of its own bound). ``u_ld`` is read from
+(was ``6 u (128 + 24 + log2 K) E_U + ...`` with a blocked dot product for ``E_U``). The final
+combination of the terms is in longdouble from float64 inputs: ``e_comb = 8 u_ld M + u M_c``
+(whole record) or ``u_ld (n_b + n_batch + 8) M + u M_c`` (blocks: the sums over the blocks
+are sequential), with ``M = |squares| + 8|C(m)| + 4|H| + 4|G| + 2|C(2m)|`` (and the other
+terms of each form) and ``M_c = M - |squares|`` (a last rounding of each float64 input, on
+top of its own bound). ``u_ld`` is read from
 ``np.finfo(np.longdouble)``, so the bound stays valid where ``longdouble`` is float64.
 
 ``SAFETY = 4``. The FFT term is calibrated rather than worst case: Higham's norm-wise bound
@@ -123,6 +140,7 @@ _C_FFT = 2.0  # FFT correlation error / (u E sqrt(log2 n_fft)); observed <= 1.2 
 _SAFETY = 4.0
 _TOL = 1e-10  # bound / S above which the direct sum is used
 _RHO = 16  # band ratio m_hi / m_lo
+_RHO_FIRST = 256  # top of the first band (white noise dominates the shortest m)
 _BETA = 8  # block length K = _BETA * m_hi
 _BASE = 32  # base block of the head divide and conquer
 _CS_BLOCK = 32  # block of the multi-level prefix sum
@@ -132,7 +150,6 @@ _BASIS_CACHE_MAX = 1 << 21  # longest cached line basis (samples)
 _AC_BLOCK = 1 << 15  # block of the two-level autocorrelation (samples)
 _AC_MIN = 1 << 18  # records longer than this use it
 _DT_CHUNK = 1 << 16  # chunk of the detrending of long rows
-_LEVEL = 32  # cross spectra summed sequentially per level
 _GROUP = 1 << 23  # elements per group of columns processed together
 # rough costs in ns per element (measured on the 2-core development machine)
 _NS_DIRECT = 9.0
@@ -140,6 +157,8 @@ _NS_BLOCK = 60.0
 _NS_FFT = 40.0
 _NS_DOT = 2.5
 _NS_DC = 12.0
+_NS_AC = 70.0  # whole-record autocorrelation, per FFT point (n + longest lag)
+_NS_DOT_LONG = 0.8  # dot products of long windows
 _MAX_THREADS = 2
 _THREAD_LOCAL = threading.local()
 
@@ -282,19 +301,27 @@ def _detrend_rows_chunked(z: np.ndarray) -> np.ndarray:
     return 72.0 * _U * _U * d_acc
 
 
-def _detrend_rows(z: np.ndarray, tmp: np.ndarray | None = None) -> np.ndarray:
+def _detrend_rows(
+    z: np.ndarray, tmp: np.ndarray | None = None, energy: np.ndarray | None = None
+) -> np.ndarray:
     """Remove a straight line from every row of ``z`` in place, exactly representably.
 
-    ``tmp`` is an optional scratch array of the shape of ``z`` (avoids a large allocation).
-    Returns ``D`` (r,): the squared rounding of the subtraction enters the Allan sum bound as
-    ``sum_j e_j^2 <= D`` for the second differences ``e`` of the rounding errors.
+    ``tmp`` is an optional scratch array of the shape of ``z`` (avoids a large allocation);
+    ``energy`` (r,), optional, receives ``sum_j z_j^2`` of the result (as computed, within
+    ``n u`` of it relatively). Returns ``D`` (r,): the squared rounding of the subtraction
+    enters the Allan sum bound as ``sum_j e_j^2 <= D`` for the second differences ``e`` of
+    the rounding errors.
     """
     r, n = z.shape
     d_acc = np.zeros(r)
-    if n < 2:
+    if energy is not None:
+        energy[:] = np.nan
+    if n < 2 or n > _BASIS_CACHE_MAX:
+        if n >= 2:
+            d_acc = _detrend_rows_chunked(z)
+        if energy is not None:
+            energy[:] = np.einsum("ij,ij->i", z, z)
         return d_acc
-    if n > _BASIS_CACHE_MAX:
-        return _detrend_rows_chunked(z)
     j, basis, sjj = _line_basis(n)
     line = np.empty_like(z) if tmp is None else tmp
     for _ in range(2):
@@ -308,10 +335,14 @@ def _detrend_rows(z: np.ndarray, tmp: np.ndarray | None = None) -> np.ndarray:
         z -= line
         e = np.einsum("ij,ij->i", z, z)
         d_acc += e
+        if energy is not None:
+            energy[:] = e
         # a second pass only pays when the slope quantisation left a visible trend
         resid = n * ((q * n) ** 2 + 16.0 * (_U * lmax) ** 2)
         if not np.any(resid > 1e-6 * e):
             break
+    if energy is not None and np.isnan(energy).any():  # no line was removed
+        energy[:] = np.einsum("ij,ij->i", z, z)
     return 72.0 * _U * _U * d_acc
 
 
@@ -335,22 +366,54 @@ def _cumsum_rows(a: np.ndarray) -> tuple[np.ndarray, int]:
     return buf[:, :n], depth + b + 1
 
 
-def _prefix_sq(z: np.ndarray) -> tuple[np.ndarray, float]:
-    """Prefix sums ``P[:, k] = sum_{i<k} z[:, i]^2`` (r, n+1) in longdouble and their error
-    factor ``g``: every entry is within ``g * P[:, -1]`` of the exact prefix sum.
+def _prefix_sq_at(z: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, float]:
+    """Prefix sums ``P[:, k] = sum_{i < idx[k]} z[:, i]^2`` (r, len(idx)) in longdouble, at
+    the indices ``0 <= idx <= n`` only, and their error factor ``g``: every value is within
+    ``g * sum_i z_i^2`` of the exact prefix sum.
 
     The squares are formed in longdouble (the float64 ``z`` converts exactly; each square is
-    within ``u_ld z_i^2``) and summed by :func:`_cumsum_rows` (at most ``depth`` sequential
-    additions per entry, Higham ch. 4: ``|error| <= gamma_depth sum z_i^2``), so that
-    ``g = u_ld (depth + 2)`` (the ``+ 2`` covers the squares and ``gamma`` vs ``depth u``).
+    within ``u_ld z_i^2``) in cache-sized chunks and summed in blocks of ``b = _CS_BLOCK``
+    (numpy's pairwise sum, at most ``b`` sequential additions); the block sums go through
+    :func:`_cumsum_rows` (``depth`` sequential additions) and each wanted prefix adds its
+    partial block (``< b`` more). With Higham ch. 4 (``|error| <= gamma_k sum z_i^2``,
+    ``gamma_k <= (k + 1) u_ld``): ``g = u_ld (depth + 2 b + 4)``. Never holds a longdouble
+    copy of the record (that one cost 16 bytes and ~40 ns per sample), unless more than
+    ``n / 8`` indices are wanted: then every prefix sum is formed, in levels of ``b``
+    sequential additions (``g = u_ld (depth + 2)``).
     """
     r, n = z.shape
-    p = np.empty((r, n + 1), dtype=_LD)
-    p[:, 0] = 0.0
-    np.multiply(z, z, out=p[:, 1:], dtype=_LD)
-    cs, depth = _cumsum_rows(p[:, 1:])
-    p[:, 1:] = cs
-    return p, _U_LD * (depth + 2)
+    b = _CS_BLOCK
+    nb = n // b
+    ld = _LD
+    ix = np.asarray(idx, dtype=np.int64)
+    if ix.size * 8 > n:  # many indices: every prefix sum, the squares summed in levels of b
+        p = np.empty((r, n + 1), dtype=ld)
+        p[:, 0] = 0.0
+        np.multiply(z, z, out=p[:, 1:], dtype=ld)
+        cs, depth = _cumsum_rows(p[:, 1:])
+        p[:, 1:] = cs
+        return p[:, ix], _U_LD * (depth + 2)
+    blocks = np.empty((r, max(nb, 1)), dtype=ld)
+    chunk = b * 1024
+    buf = np.empty((r, chunk), dtype=ld)
+    for a in range(0, nb * b, chunk):
+        w = min(chunk, nb * b - a)
+        t = buf[:, :w]
+        t[...] = z[:, a : a + w]
+        np.multiply(t, t, out=t)
+        blocks[:, a // b : (a + w) // b] = t.reshape(r, w // b, b).sum(axis=2)
+    cum = np.zeros((r, nb + 1), dtype=ld)  # cum[:, q] = sum_{i < q b} z_i^2
+    depth = 0
+    if nb:
+        cs, depth = _cumsum_rows(blocks)
+        cum[:, 1:] = cs
+    q = ix // b
+    lane = np.arange(b)
+    offs = np.minimum(q[:, None] * b + lane[None, :], max(n - 1, 0))  # (k, b)
+    part = z[:, offs].astype(ld)  # (r, k, b)
+    part *= part
+    part[:, ~(lane[None, :] < (ix - q * b)[:, None])] = 0.0
+    return cum[:, q] + part.sum(axis=2), _U_LD * (depth + 2 * b + 4)
 
 
 def _heads_dc(z: np.ndarray, lmax: int) -> tuple[np.ndarray, float]:
@@ -402,6 +465,17 @@ def _heads_dc(z: np.ndarray, lmax: int) -> tuple[np.ndarray, float]:
     return hh[:, : lmax + 1], _U * g
 
 
+def _tree_sum_rows(a: np.ndarray) -> np.ndarray:
+    """Sum of the rows of ``a`` (q, w), pairwise, overwriting ``a``: every row goes through at
+    most ``ceil(log2 q)`` additions (a sequential sum over axis 0 would take ``q - 1``)."""
+    q = a.shape[0]
+    while q > 1:
+        h = q // 2
+        a[:h] += a[q - h : q]
+        q -= h
+    return a[0]
+
+
 def _dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise dot products of (r, m) arrays: dot products of ``_DOT_BLOCK`` elements, then a
     pairwise sum of the block results (error ``<= u (min(m, b) + 24 + log2 m) sum |a b|``)."""
@@ -449,26 +523,17 @@ def _heads(
 # --------------------------------------------------------------------------- the two forms
 
 
-def _combine(sq, c_m, c_2m, h1, h2, sign2):
-    """S = sq - 8 c_m + 4 h1 + sign2 * 4 h2 + 2 c_2m in extended precision.
-
-    Returns S, the magnitude sum ``|sq| + 8|c_m| + 4|h1| + 4|h2| + 2|c_2m|`` and the part of
-    it without ``|sq|`` (float64)."""
-    ld = _LD
-    s = (
-        sq.astype(ld)
-        - 8 * c_m.astype(ld)
-        + 4 * h1.astype(ld)
-        + (4 * sign2) * h2.astype(ld)
-        + 2 * c_2m.astype(ld)
-    )
-    mag_c = 8 * np.abs(c_m) + 4 * np.abs(h1) + 4 * np.abs(h2) + 2 * np.abs(c_2m)
-    return s, np.abs(sq).astype(np.float64) + mag_c, mag_c
-
-
 def _det_bound(s: np.ndarray, d: np.ndarray) -> np.ndarray:
     sp = np.maximum(s.astype(np.float64), 0.0)
     return 2.0 * np.sqrt(sp * d[:, None]) + d[:, None]
+
+
+def _ac_npad(pb: int, lmax: int) -> int:
+    """Length of the FFT along the blocks in :func:`_autocorr_blocked`: block offsets up to
+    ``d = lmax // B + 1`` are needed, so ``npad >= pb + d`` avoids any wrap-around, and
+    ``npad >= 2 d + 1`` keeps them among the ``npad // 2 + 1`` outputs of the real FFT."""
+    d = lmax // _AC_BLOCK + 1
+    return sfft.next_fast_len(min(2 * pb - 1, max(pb + d, 2 * d + 1)))
 
 
 def _autocorr_blocked(z: np.ndarray, lmax: int) -> np.ndarray:
@@ -477,7 +542,8 @@ def _autocorr_blocked(z: np.ndarray, lmax: int) -> np.ndarray:
     A two-level (cache-friendly) form of the zero-padded FFT autocorrelation: ``z`` is cut into
     ``P`` blocks ``z_p`` of ``B = _AC_BLOCK`` samples with spectra ``F_p = F_{2B}(z_p)``; the
     block cross spectra at offset ``d``, ``X_d = sum_p conj(F_p) F_{p+d}``, are one
-    autocorrelation along ``p`` per frequency (an FFT of length ``>= 2P - 1`` over the blocks);
+    autocorrelation along ``p`` per frequency (an FFT over the blocks of length
+    ``>= P + lmax / B + 1``: :func:`_ac_npad`);
     then ``R(dB + t) = x_d[t] + x_{d+1}[B + t]`` (``t in [0, B)``) with ``x_d`` the inverse
     transform of ``X_d`` (no wrap-around at either level). This is the 2-D form of one FFT
     correlation of length ``2B * npad``, with the same error behaviour.
@@ -485,7 +551,9 @@ def _autocorr_blocked(z: np.ndarray, lmax: int) -> np.ndarray:
     n = z.size
     bsz = _AC_BLOCK
     pb = -(-n // bsz)
-    npad = sfft.next_fast_len(2 * pb - 1)
+    npad = _ac_npad(pb, lmax)
+    dmax = min(pb - 1, lmax // bsz)
+    nd = min(pb, dmax + 2)  # offsets d <= dmax + 1 are used
     workers = _workers()
     zb = np.zeros((pb, bsz))
     zb.reshape(-1)[:n] = z
@@ -498,13 +566,12 @@ def _autocorr_blocked(z: np.ndarray, lmax: int) -> np.ndarray:
         a = np.square(g.real)
         a += np.square(g.imag)
         del g
-        xx = sfft.rfft(a, axis=0, workers=workers)[:pb]  # conj(X_d) * npad
+        xx = sfft.rfft(a, axis=0, workers=workers)[:nd]  # conj(X_d) * npad
         del a
         np.conjugate(xx, out=xx)
         xx /= npad
-        f[:, c0:c1] = xx
+        f[:nd, c0:c1] = xx
         del xx
-    dmax = min(pb - 1, lmax // bsz)
     rr = np.empty((dmax + 1) * bsz)
     step = max(1, (1 << 20) // (2 * bsz))
     prev = sfft.irfft(f[0], 2 * bsz, workers=workers)
@@ -523,48 +590,115 @@ def _autocorr_blocked(z: np.ndarray, lmax: int) -> np.ndarray:
     return rr[: lmax + 1]
 
 
+def _lag_cut(n: int, ms: np.ndarray) -> int:
+    """Longest lag the whole-record autocorrelation serves; longer lags are dot products.
+
+    The autocorrelation of lags ``<= L`` costs an FFT of ``n + L`` points (``_NS_AC`` each);
+    every lag ``m`` or ``2 m`` above ``L`` costs a dot product of ``n - 2m`` terms instead
+    (``_NS_DOT_LONG`` each; for ``m > L`` both whole-record lagged sums, which also saves
+    that ``m``'s ``2 m`` head terms). Chooses among the needed lags the cheapest cut."""
+    lags = np.unique(np.concatenate([ms, 2 * ms]))
+    cand = lags[lags >= lags[-1] // 8]
+    cnt = (n - 2 * ms).astype(np.float64)
+    # suffix sums over the sorted ms: dot terms of the lags above each candidate cut
+    suf_r2 = np.concatenate([np.cumsum(cnt[::-1])[::-1], [0.0]])
+    suf_ab = np.concatenate([np.cumsum((2.0 * cnt - 2.0 * ms)[::-1])[::-1], [0.0]])
+    dots = suf_r2[np.searchsorted(2 * ms, cand, side="right")]
+    dots += suf_ab[np.searchsorted(ms, cand, side="right")]
+    cost = _NS_AC * (n + cand.astype(np.float64)) + _NS_DOT_LONG * dots
+    return int(cand[int(np.argmin(cost))])
+
+
 def _whole_form(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sums over ``j in [0, n-2m)`` of the rows of ``z`` (r, n), overwritten. (S, bound)."""
+    """Sums over ``j in [0, n-2m)`` of the rows of ``z`` (r, n), overwritten. (S, bound).
+
+    ``S = [squares] - 4 A(m) - 4 B(m) + 2 R(2m)`` with the whole-record lagged sums
+    ``A(m) = sum_{j<n-2m} z_j z_{j+m} = R(m) - T(m)``, ``B(m) = sum_{j<n-2m} z_{j+m} z_{j+2m}
+    = R(m) - H(m)``: lags up to :func:`_lag_cut` from one FFT autocorrelation (plus the head
+    sums ``H``, ``T``), longer ones as dot products (``A``, ``B``, ``R(2m)`` directly; each
+    within ``u (min(L, 128) + 24 + log2 L) sqrt(E_a E_b)`` by Cauchy-Schwarz, with the
+    energies of the two windows read off the prefix sums)."""
     r, n = z.shape
     d = _detrend_rows(z)
-    p, g_p = _prefix_sq(z)
-    energy = p[:, -1].astype(np.float64)
+    k = ms.size
+    p, g_p = _prefix_sq_at(z, np.concatenate([[n], 2 * ms, n - ms, ms, n - 2 * ms]))
+    p_n = p[:, :1]
+    p_2m, p_nm, p_m, p_n2m = (p[:, 1 + i * k : 1 + (i + 1) * k] for i in range(4))
+    energy = p[:, 0].astype(np.float64)
     # longdouble: 11 prefix values (weights 1+1+4+4+1), each within g_p E, and 5 longdouble
     # operations on partial results <= 6 E (<= 32 u_ld E)
-    sq = (p[:, n][:, None] - p[:, 2 * ms]) + 4 * (p[:, n - ms] - p[:, ms]) + p[:, n - 2 * ms]
-    # energies of the head windows z[:2m] and z[n-2m:] (upper bounds: + g_p E)
+    sq = (p_n - p_2m) + 4 * (p_nm - p_m) + p_n2m
+    # window energies (upper bounds: + 2 g_p E): heads z[:2m], tails z[n-2m:], and the
+    # three windows z[0:n-2m], z[m:n-m], z[2m:n] of the lagged sums
     slack = (2.0 * g_p * energy)[:, None]
-    e_hd = p[:, 2 * ms].astype(np.float64) + slack
-    e_tl = (p[:, n][:, None] - p[:, n - 2 * ms]).astype(np.float64) + slack
-    del p
-    m_hi = int(ms[-1])
-    hd, e_h = _heads(z, ms, e_hd)
-    tl, e_t = _heads(np.ascontiguousarray(z[:, n - 2 * m_hi :][:, ::-1]), ms, e_tl)
-    if n > _AC_MIN:
-        rr = np.stack([_autocorr_blocked(z[i], 2 * m_hi) for i in range(r)])
-        del z
-        pb = -(-n // _AC_BLOCK)
-        nlog = math.log2(2 * _AC_BLOCK * sfft.next_fast_len(2 * pb - 1))
-        e_fft = 2.0 * _C_FFT * _U * math.sqrt(nlog) * energy  # two partial correlations
-    else:
-        nfft = sfft.next_fast_len(n + 2 * m_hi + 1, real=True)
-        while nfft % 2:
-            nfft = sfft.next_fast_len(nfft + 1, real=True)
-        # R(L) = DCT-I(|F|^2)[L] / nfft, L <= nfft/2 (no wrap-around: nfft > n + 2m)
-        f = sfft.rfft(z, nfft, axis=1, workers=_workers())
-        del z
-        pw = f.real * f.real
-        pw += f.imag * f.imag
-        del f
-        rr = sfft.dct(pw, type=1, axis=1, workers=_workers(), overwrite_x=True)
-        del pw
-        rr = rr[:, : 2 * m_hi + 1] / nfft
-        e_fft = _C_FFT * _U * math.sqrt(math.log2(nfft)) * energy
-    s, mag, mag_c = _combine(sq, rr[:, ms], rr[:, 2 * ms], hd, tl, +1)
+    e_hd = p_2m.astype(np.float64) + slack
+    e_tl = (p_n - p_n2m).astype(np.float64) + slack
+    e_w0 = p_n2m.astype(np.float64) + slack
+    e_w1 = (p_nm - p_m).astype(np.float64) + slack
+    e_w2 = (p_n - p_2m).astype(np.float64) + slack
+    del p, p_n, p_2m, p_nm, p_m, p_n2m
+    cut = _lag_cut(n, ms)
+    near = ms <= cut
+    fft2 = 2 * ms <= cut
+    cnt = (n - 2 * ms).astype(np.float64)
+    g_dot = _U * (np.minimum(cnt, _DOT_BLOCK) + 24.0 + np.log2(np.maximum(cnt, 2.0)))
+    ld = _LD
+    t1 = np.zeros((r, k), dtype=ld)  # 4 A + 4 B
+    mag_c = np.zeros((r, k))
+    err = np.zeros((r, k))
+    if near.any():
+        mn = ms[near]
+        m_hi = int(mn[-1])
+        hd, e_h = _heads(z, mn, e_hd[:, near])
+        tl, e_t = _heads(np.ascontiguousarray(z[:, n - 2 * m_hi :][:, ::-1]), mn, e_tl[:, near])
+    for i in np.nonzero(~near)[0].tolist():
+        m = int(ms[i])
+        a_m = _dot_rows(z[:, : n - 2 * m], z[:, m : n - m])
+        b_m = _dot_rows(z[:, m : n - m], z[:, 2 * m :])
+        t1[:, i] = 4 * a_m.astype(ld) + 4 * b_m.astype(ld)
+        mag_c[:, i] = 4 * np.abs(a_m) + 4 * np.abs(b_m)
+        err[:, i] = (
+            4 * g_dot[i] * (np.sqrt(e_w0[:, i] * e_w1[:, i]) + np.sqrt(e_w1[:, i] * e_w2[:, i]))
+        )
+    r2 = np.zeros((r, k))
+    for i in np.nonzero(~fft2)[0].tolist():
+        m = int(ms[i])
+        r2[:, i] = _dot_rows(z[:, : n - 2 * m], z[:, 2 * m :])
+        err[:, i] += 2 * g_dot[i] * np.sqrt(e_w0[:, i] * e_w2[:, i])
+    lmax = max(int(ms[near][-1]) if near.any() else 0, int(2 * ms[fft2][-1]) if fft2.any() else 0)
+    if lmax:
+        if n > _AC_MIN:
+            rr = np.stack([_autocorr_blocked(z[i], lmax) for i in range(r)])
+            del z
+            pb = -(-n // _AC_BLOCK)
+            nlog = math.log2(2 * _AC_BLOCK * _ac_npad(pb, lmax))
+            e_fft = 2.0 * _C_FFT * _U * math.sqrt(nlog) * energy  # two partial correlations
+        else:
+            nfft = sfft.next_fast_len(n + lmax + 1, real=True)
+            while nfft % 2:
+                nfft = sfft.next_fast_len(nfft + 1, real=True)
+            # R(L) = DCT-I(|F|^2)[L] / nfft, L <= nfft/2 (no wrap-around: nfft > n + L)
+            f = sfft.rfft(z, nfft, axis=1, workers=_workers())
+            del z
+            pw = f.real * f.real
+            pw += f.imag * f.imag
+            del f
+            rr = sfft.dct(pw, type=1, axis=1, workers=_workers(), overwrite_x=True)
+            del pw
+            rr = rr[:, : lmax + 1] / nfft
+            e_fft = _C_FFT * _U * math.sqrt(math.log2(nfft)) * energy
+        if near.any():
+            rm = rr[:, mn]
+            t1[:, near] = 8 * rm.astype(ld) - 4 * hd.astype(ld) - 4 * tl.astype(ld)
+            mag_c[:, near] = 8 * np.abs(rm) + 4 * np.abs(hd) + 4 * np.abs(tl)
+            err[:, near] += 8 * e_fft[:, None] + 4 * e_h + 4 * e_t
+        r2[:, fft2] = rr[:, 2 * ms[fft2]]
+        err[:, fft2] += 2 * e_fft[:, None]
+    s = sq - t1 + 2 * r2.astype(ld)
+    mag_c += 2 * np.abs(r2)
+    mag = np.abs(sq).astype(np.float64) + mag_c
     bound = (
-        10 * e_fft[:, None]
-        + 4 * e_h
-        + 4 * e_t
+        err
         + (12 * g_p + 32 * _U_LD) * energy[:, None]
         + 8 * _U_LD * mag
         + _U * mag_c
@@ -579,34 +713,109 @@ def _whole_form(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _plan(n: int, ms: np.ndarray) -> list[tuple[np.ndarray, int]]:
     """Split sorted unique ``ms`` into bands ``(ms_band, K)``; ``K = 0`` is the whole form.
 
-    Bands ``(m_hi/_RHO, m_hi]`` use blocks of ``K = _BETA m_hi`` while ``3 K <= n``; above
-    ``m_cap = n / (3 _BETA)`` everything goes to one whole-record band (``n / m >= 24``). The
-    band holding ``m_cap`` joins the whole-record band when ``n / m_lo <= _RHO _BETA`` (the
-    ratio block length / m of the blocked bands); where the whole-record bound then fails,
-    those ``m <= m_cap`` are redone in blocks (before any direct fallback).
+    Two bands: ``m <= min(_RHO_FIRST, m_cap)`` in blocks of ``K = _BETA m_hi`` (white noise
+    dominates the shortest averaging times of every IMU, so one block length serves them),
+    and every longer ``m`` in the whole-record form, whose one autocorrelation serves all of
+    them at the cost of their head sums (``m_cap = n / (3 _BETA)``: ``3 K <= n``). Where the
+    bound fails (drifting data: the whole-record form is accurate only for ``n / m`` below a
+    data-dependent ratio; the blocked band on data whose shortest ``m`` are not white), the
+    ``m <= m_cap`` are redone in finer blocks, in bands ``(m_hi / _RHO, m_hi]`` of block
+    length ``K = _BETA max(m)`` (:func:`_retry_groups`), before any direct fallback.
     """
     bands: list[tuple[np.ndarray, int]] = []
-    m_cap = n // (3 * _BETA)
-    lo = 0
-    hi = _RHO
-    while lo < ms.size:
-        if hi >= m_cap and n <= _RHO * _BETA * (hi // _RHO):
-            # the last blocked band would need few blocks (and a long remainder): its m
-            # (n / m <= _RHO _BETA, as well conditioned as the blocks) join the whole form,
-            # whose one autocorrelation serves them at the cost of their head sums
-            bands.append((ms[lo:], 0))
-            break
-        top = min(hi, m_cap)
-        up = int(np.searchsorted(ms, top, side="right"))
-        if up > lo and top >= 1:
-            bands.append((ms[lo:up], _BETA * int(ms[up - 1])))
-        lo = up
-        if hi >= m_cap:
-            if lo < ms.size:
-                bands.append((ms[lo:], 0))
-            break
-        hi *= _RHO
+    top = min(_RHO_FIRST, n // (3 * _BETA))
+    up = int(np.searchsorted(ms, top, side="right"))
+    if up:
+        bands.append((ms[:up], _BETA * int(ms[up - 1])))
+    if up < ms.size:
+        bands.append((ms[up:], 0))
     return bands
+
+
+def _block_geometry(n: int, big_k: int, m_hi: int) -> tuple[int, int, int, int, float]:
+    """(lz, nfull, nfft, nb, gamma) of a blocked band: block length, full blocks, FFT length,
+    blocks per batch, and the error factor of its summed correlations (see _block_band)."""
+    lz = big_k + 2 * m_hi
+    nfull = (n - 2 * m_hi - 1) // big_k  # the rest, 2 m_hi + 1 .. K + 2 m_hi samples
+    nfft = sfft.next_fast_len(lz, real=True)
+    nb = max(1, min(nfull, _BATCH // nfft))
+    nbatch = -(-nfull // nb)
+    levels = math.ceil(math.log2(nbatch)) if nbatch > 1 else 0
+    gamma = _C_FFT * _U * math.sqrt(math.log2(nfft)) + _U * (
+        math.ceil(math.log2(nb)) + 2 * levels + 3
+    )
+    return lz, nfull, nfft, nb, gamma
+
+
+def _block_energy(xr: np.ndarray, big_k: int) -> np.ndarray:
+    """``sum_b sum_i z_b,i^2`` (r,) of the rows of ``xr`` cut into blocks of ``big_k`` samples,
+    each without its straight line: the energy that sets a blocked band's error bound."""
+    r, n = xr.shape
+    nblk = n // big_k
+    if nblk == 0:
+        return np.full(r, np.inf)
+    out = np.zeros(r)
+    step = max(1, _BATCH // big_k)
+    buf = np.empty((min(step, nblk), big_k))
+    e = np.empty(buf.shape[0])
+    for row in range(r):
+        blocks = xr[row, : nblk * big_k].reshape(nblk, big_k)
+        for c0 in range(0, nblk, step):
+            q = min(nblk, c0 + step) - c0
+            z = buf[:q]
+            np.copyto(z, blocks[c0 : c0 + q])
+            _detrend_rows(z, energy=e[:q])
+            out[row] += float(e[:q].sum())
+        out[row] *= n / (nblk * big_k)
+    return out
+
+
+def _retry_groups(
+    xr: np.ndarray,
+    band: np.ndarray,
+    big_k: int,
+    s: np.ndarray,
+    b: np.ndarray,
+    force: bool = False,
+) -> list[np.ndarray]:
+    """Index arrays into ``band`` to redo in finer blocks, sized by the data's conditioning.
+
+    The candidates are the ``m`` whose bound failed (``b > _TOL s``; ``s``, ``b`` (r, k)) that
+    a finer block length serves (``m <= m_cap`` for the whole-record band, ``_BETA m < K``
+    for a blocked one). From the longest down, each group takes ``K = _BETA m_top`` and
+    reaches down as far as the predicted bound of that block length allows,
+    ``SAFETY 16 gamma(K) E(K) (1 + 2 m_top / K) <= _TOL S(m) / 4`` (``E(K)``: the energy of
+    the record cut into detrended blocks of ``K``, :func:`_block_energy`; ``S(m)``: the
+    failed result, good enough where its bound is below ``S / 10``), and at least to
+    ``m_top / _RHO``. Groups whose direct sums are cheaper are left to the direct fallback
+    (``force``: never).
+    """
+    r, n = xr.shape
+    sf = s.astype(np.float64)
+    ok = np.all(b <= _TOL * sf, axis=0)
+    cand = ~ok & (band <= n // (3 * _BETA))
+    if big_k:
+        cand &= _BETA * band < big_k
+    left = np.nonzero(cand)[0]
+    groups: list[np.ndarray] = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_est = np.where(b < 0.1 * sf, sf, np.nan)  # (r, k)
+    while left.size:
+        top = int(band[left[-1]])
+        k_g = _BETA * top
+        _, _, _, _, gamma = _block_geometry(n, k_g, top)
+        pred_num = _SAFETY * 16.0 * gamma * _block_energy(xr, k_g) * (1.0 + 2.0 * top / k_g)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fits = np.all(pred_num[:, None] <= 0.25 * _TOL * s_est[:, left], axis=0)
+        fits |= band[left] * _RHO > top
+        j = left.size
+        while j > 0 and fits[j - 1]:
+            j -= 1
+        g, left = left[j:], left[:j]
+        sub = band[g]
+        if force or _NS_DIRECT * float((n - 2 * sub).sum()) > _band_fast_cost(n, sub, k_g):
+            groups.append(g)
+    return groups
 
 
 def _band_fast_cost(n: int, ms: np.ndarray, big_k: int) -> float:
@@ -618,6 +827,72 @@ def _band_fast_cost(n: int, ms: np.ndarray, big_k: int) -> float:
     return _NS_BLOCK * n + 4 * _NS_DOT * m_sum * nblk
 
 
+def _junctions(
+    w: np.ndarray, v: np.ndarray, ms: np.ndarray, a2: np.ndarray, b2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``G_b(m) - H_{b+1}(m)`` at the junctions of consecutive blocks, without dot products.
+
+    ``v`` (J, 2 m_hi): the tails ``z_b[K:]`` of the earlier blocks, ``w`` (J, >= 2 m_hi) the
+    heads ``z_{b+1}`` of the later ones: the same samples, detrended with different lines, so
+    that ``v = w + d + e`` with ``d_i = alpha + beta i`` (least squares on ``v - w``) and a
+    residual ``e`` at rounding level. Then (module docstring)
+    ``G_b - H_{b+1} = sum_{i<m} w_i d_{i+m} + d_i w_{i+m} + d_i d_{i+m} + [e terms]``
+    ``= (alpha + beta m) W0(m) + beta W1(m) + (alpha - beta m) (W0(2m) - W0(m))``
+    ``+ beta (W1(2m) - W1(m)) + T3(m) + [e terms]`` with the prefix sums
+    ``W0(t) = sum_{i<t} w_i``, ``W1(t) = sum_{i<t} i w_i`` and the closed form
+    ``T3 = sum_{i<m} d_i d_{i+m}`` (longdouble); the ``e`` terms are not computed but bounded:
+    ``|.| <= 2 ||v|| ||e|| + 3 ||e||^2`` (Cauchy-Schwarz over ``[0, 2m)``), with ``||e||`` from
+    the computed residual ``r = v - w - d``: ``||e|| <= (1 + 3u) ||r|| + 3u ||v - w||``.
+
+    ``a2``, ``b2`` (J, k): upper bounds of ``sum_{i<2m} w_i^2`` and ``sum_{i<2m} v_i^2``.
+    Returns the sums (k,) longdouble, their magnitudes (k,) and their error bounds (k,): the
+    ``e`` terms, the prefix sums and products (``(4 g_c + 16 u) (|alpha| + 3 |beta| m)
+    sqrt(2 m a2)``, Cauchy-Schwarz on ``sum |w_i|``) and the closed form.
+    """
+    ld = _LD
+    w2 = v.shape[1]
+    w = w[:, :w2]
+    i_f = np.arange(w2, dtype=np.float64)
+    dv = v - w
+    # least-squares line through v - w (any line is exact here; this one makes e smallest)
+    tc = i_f - 0.5 * (w2 - 1)
+    beta = (dv @ tc) / float(tc @ tc)
+    alpha = dv.mean(axis=1) - beta * (0.5 * (w2 - 1))
+    res = dv - (alpha[:, None] + beta[:, None] * i_f[None, :])
+    cr, dep_r = _cumsum_rows(res * res)
+    cd, dep_d = _cumsum_rows(dv * dv)
+    cw0, dep0 = _cumsum_rows(w)
+    cw1, dep1 = _cumsum_rows(w * i_f[None, :])
+    g_c = _U * (max(dep0, dep1, dep_r, dep_d) + 2)
+    i1, i2 = ms - 1, 2 * ms - 1
+    w0m, w02m, w1m, w12m = cw0[:, i1], cw0[:, i2], cw1[:, i1], cw1[:, i2]
+    e_norm = (1.0 + 3.0 * _U) * np.sqrt(cr[:, i2] * (1.0 + g_c)) + 3.0 * _U * np.sqrt(
+        cd[:, i2] * (1.0 + g_c)
+    )
+    del cw0, cw1, cr, cd, res, dv
+    a_c = alpha[:, None]
+    b_c = beta[:, None]
+    mf = ms.astype(np.float64)[None, :]
+    bm = b_c * mf
+    t12 = (a_c + bm) * w0m + b_c * w1m + (a_c - bm) * (w02m - w0m) + b_c * (w12m - w1m)
+    m_ld = ms.astype(ld)[None, :]
+    al, be = alpha.astype(ld)[:, None], beta.astype(ld)[:, None]
+    s1 = m_ld * (m_ld - 1) / 2
+    s2 = (m_ld - 1) * m_ld * (2 * m_ld - 1) / 6
+    t3 = m_ld * al * (al + be * m_ld) + (2 * al + be * m_ld) * be * s1 + be * be * s2
+    c1 = np.abs(a_c) + 3.0 * np.abs(bm)
+    c2 = np.abs(a_c) + 2.0 * np.abs(bm)
+    err = (
+        (4.0 * g_c + 16.0 * _U) * c1 * np.sqrt(2.0 * mf * a2)
+        + (30.0 * _U_LD + _U) * mf * c2 * c2
+        + 2.0 * np.sqrt(b2) * e_norm
+        + 3.0 * e_norm * e_norm
+    )
+    tot = (t12.astype(ld) + t3).sum(axis=0)
+    mag = (np.abs(t12) + np.abs(t3.astype(np.float64))).sum(axis=0)
+    return tot, mag, err.sum(axis=0)
+
+
 def _block_band(xr: np.ndarray, ms: np.ndarray,
                 big_k: int) -> tuple[np.ndarray, np.ndarray, int]:
     """Sums over ``j in [0, nfull K)`` of the rows of ``xr`` (r, N) in blocks of ``K``.
@@ -625,18 +900,17 @@ def _block_band(xr: np.ndarray, ms: np.ndarray,
     Block ``b`` holds ``z = x[bK : bK + K + 2 m_hi]`` minus its exact line and contributes
     (see the module docstring) ``[squares] - 8 C_b(m) + 4 H_b(m) - 4 G_b(m) + 2 C_b(2m)``.
     The correlations enter only through their sum over blocks, so the cross spectra
-    ``conj(F z_b[:K]) F z_b`` are summed (two-level, at most ``_LEVEL`` terms sequentially at
-    each level) and inverse transformed once per band and row. Returns (S longdouble, bound)
-    (r, k) and ``nfull``.
+    ``conj(F z_b[:K]) F z_b`` are summed (pairwise within and across batches) and inverse
+    transformed once per band and row; its lag 0 is ``sum_b E_U``. The tail ``G_b`` of a block
+    and the head ``H_{b+1}`` of the next cover the same samples, up to the difference of the
+    two lines removed: their difference comes from prefix sums (:func:`_junctions`), so only
+    the first head and the last tail are dot products. Returns (S longdouble, bound) (r, k)
+    and ``nfull``.
     """
     r, n = xr.shape
     k = ms.size
     m_hi = int(ms[-1])
-    lz = big_k + 2 * m_hi
-    nfull = (n - 2 * m_hi - 1) // big_k  # the rest, 2 m_hi + 1 .. K + 2 m_hi samples
-    nfft = sfft.next_fast_len(lz, real=True)
-    nspec = nfft // 2 + 1
-    nb = max(1, min(nfull, _BATCH // nfft))
+    lz, nfull, nfft, nb, gamma = _block_geometry(n, big_k, m_hi)
     nbatch = -(-nfull // nb)
     workers = _workers()
     zbuf = np.empty((nb, lz))
@@ -645,58 +919,76 @@ def _block_band(xr: np.ndarray, ms: np.ndarray,
     s_out = np.zeros((r, k), dtype=np.longdouble)
     b_out = np.zeros((r, k))
     ld = np.longdouble
-    g_dot = _U * (_DOT_BLOCK + 24.0 + math.log2(max(big_k, 2)))
     for row in range(r):
         win = as_strided(
             xr[row], shape=(nfull, lz), strides=(big_k * xr.strides[1], xr.strides[1]),
             writeable=False,
         )
-        spec = np.zeros(nspec, dtype=np.complex128)
-        part = np.zeros(nspec, dtype=np.complex128)
-        npart = 0
+        spectra: list[tuple[int, np.ndarray]] = []  # binary counter of partial sums
         rest = np.zeros(k, dtype=ld)  # sum over blocks of squares + 4 H - 4 G
         mag = np.zeros(k)  # magnitudes of the float64 heads and correlations
         mag_sq = np.zeros(k)  # magnitudes of the longdouble squares
         e_rest = np.zeros(k)  # head and prefix error bounds, summed over blocks
         e_xc = 0.0  # sum over blocks of sqrt(E_U E_V)
         d_tot = 0.0
+        prev: tuple[np.ndarray, ...] | None = None  # the last block of the previous batch
         for c0 in range(0, nfull, nb):
             q = min(nfull, c0 + nb) - c0
             z = zbuf[:q]
             np.copyto(z, win[c0 : c0 + q])
-            d_tot += float(_detrend_rows(z, tmp[:q]).sum())
+            energy = np.empty(q)
+            d_tot += float(_detrend_rows(z, tmp[:q], energy).sum())
             # sums of squares: A(t) = sum_{i<t} z_i^2, B(t) = sum_{K<=i<K+t} z_i^2
             sq_a = np.square(z[:, : 2 * m_hi])
             cs_a, dep_a = _cumsum_rows(sq_a)
             np.square(z[:, big_k:], out=sq_a)
             cs_b, dep_b = _cumsum_rows(sq_a)
-            e_u = _dot_rows(z[:, :big_k], z[:, :big_k])
-            e_v = e_u + cs_b[:, -1]
             g_a = _U * (dep_a + 2)
             g_b = _U * (dep_b + 2)
+            # upper bounds (for the error bound only) of E_V = sum_i z_i^2 and of
+            # E_U = sum_{i<K} z_i^2; the 6 E_U of [squares] is 6 C(0) of the correlation
+            e_v = energy * (1.0 + 2.0 * lz * _U)
+            e_u = np.maximum(e_v - cs_b[:, -1] * (1.0 - 2.0 * g_b), 0.0)
             a1, a2 = cs_a[:, ms - 1], cs_a[:, 2 * ms - 1]
             b1, b2 = cs_b[:, ms - 1], cs_b[:, 2 * ms - 1]
-            # combined in longdouble (exact conversions, 4 operations on values <= 16 e_v)
-            sq = (
-                6.0 * e_u.astype(ld)[:, None]
-                + b2.astype(ld)
-                + 4.0 * b1.astype(ld)
-                - a2.astype(ld)
-                - 4.0 * a1.astype(ld)
-            )
+            # combined in longdouble (exact conversions, 3 operations on values <= 10 e_v)
+            sq = b2.astype(ld) + 4.0 * b1.astype(ld) - a2.astype(ld) - 4.0 * a1.astype(ld)
             tot_a = cs_a[:, -1] * (1.0 + g_a)
             tot_b = cs_b[:, -1] * (1.0 + g_b)
-            e_sq = 6.0 * g_dot * e_u + 5.0 * g_a * tot_a + 5.0 * g_b * tot_b
-            slack_a = (g_a * tot_a)[:, None]
-            slack_b = (g_b * tot_b)[:, None]
-            h1, e_h1 = _heads(z, ms, a2 + slack_a)
-            h2, e_h2 = _heads(z[:, big_k:], ms, b2 + slack_b)
-            rest += (sq + 4.0 * h1.astype(ld) - 4.0 * h2.astype(ld)).sum(axis=0)
+            e_sq = 5.0 * g_a * tot_a + 5.0 * g_b * tot_b
+            a2u = a2 + (g_a * tot_a)[:, None]  # upper bounds of the window energies
+            b2u = b2 + (g_b * tot_b)[:, None]
+            del sq_a, cs_a, cs_b
+            # + H of the record's first block, - G of its last, - (G_b - H_{b+1}) in between
+            heads = np.zeros(k, dtype=ld)
+            h_mag = np.zeros(k)
+            h_err = np.zeros(k)
+            if c0 == 0:
+                h1, e_h1 = _heads(z[:1], ms, a2u[:1])
+                heads += h1[0].astype(ld)
+                h_mag += np.abs(h1[0])
+                h_err += e_h1[0]
+            if c0 + q == nfull:
+                h2, e_h2 = _heads(z[q - 1 :, big_k:], ms, b2u[q - 1 :])
+                heads -= h2[0].astype(ld)
+                h_mag += np.abs(h2[0])
+                h_err += e_h2[0]
+            if prev is None:
+                pv, pb2, cur = z[:-1, big_k:], b2u[:-1], slice(1, q)
+            else:
+                pv = np.concatenate([prev[0], z[:-1, big_k:]])
+                pb2 = np.concatenate([prev[1], b2u[:-1]])
+                cur = slice(0, q)
+            if pv.shape[0]:
+                j_sum, j_mag, j_err = _junctions(z[cur], pv, ms, a2u[cur], pb2)
+                heads -= j_sum
+                h_mag += j_mag
+                h_err += j_err
+            prev = (z[-1:, big_k:].copy(), b2u[-1:])
+            rest += sq.sum(axis=0) + 4.0 * heads
             mag_sq += np.abs(sq).astype(np.float64).sum(axis=0)
-            mag += (4.0 * np.abs(h1) + 4.0 * np.abs(h2)).sum(axis=0)
-            e_rest += (
-                4.0 * e_h1 + 4.0 * e_h2 + (e_sq + 64.0 * _U_LD * e_v)[:, None]
-            ).sum(axis=0)
+            mag += 4.0 * h_mag
+            e_rest += 4.0 * h_err + float((e_sq + 64.0 * _U_LD * e_v).sum())
             e_xc += float(np.sqrt(e_u * e_v).sum())
             # cross spectra of the blocks, summed
             ub = ubuf[:q]
@@ -706,26 +998,25 @@ def _block_band(xr: np.ndarray, ms: np.ndarray,
             np.conjugate(fu, out=fu)
             fu *= fv
             del fv
-            part += fu.sum(axis=0)
+            part = _tree_sum_rows(fu).copy()
             del fu
-            npart += 1
-            if npart == _LEVEL:
-                spec += part
-                part[:] = 0.0
-                npart = 0
-        spec += part
+            level = 0
+            while spectra and spectra[-1][0] == level:  # pairwise over the batches
+                part += spectra.pop()[1]
+                level += 1
+            spectra.append((level, part))
+        spec = spectra.pop()[1]
+        while spectra:
+            spec += spectra.pop()[1]
         cc = sfft.irfft(spec, nfft, workers=workers)[: 2 * m_hi + 1]
         c_m, c_2m = cc[ms], cc[2 * ms]
-        s = rest - 8.0 * c_m.astype(ld) + 2.0 * c_2m.astype(ld)
-        mag += 8.0 * np.abs(c_m) + 2.0 * np.abs(c_2m)
-        # FFT correlation (per block, calibrated) + spectrum summation over the blocks:
-        # |delta C(L)| <= gamma * sum_f sum_b |F u_b| |F v_b| / nfft <= gamma * e_xc
-        gamma = _C_FFT * _U * math.sqrt(math.log2(nfft)) + _U * (
-            nb + _LEVEL + nbatch // _LEVEL + 2
-        )
+        s = rest + 6.0 * ld(cc[0]) - 8.0 * c_m.astype(ld) + 2.0 * c_2m.astype(ld)
+        mag += 6.0 * abs(cc[0]) + 8.0 * np.abs(c_m) + 2.0 * np.abs(c_2m)
+        # FFT correlation (per block, calibrated) + pairwise spectrum summation over the
+        # blocks: |delta C(L)| <= gamma * sum_f sum_b |F u_b| |F v_b| / nfft <= gamma * e_xc
         sp = np.maximum(s.astype(np.float64), 0.0)
         bound = (
-            10.0 * gamma * e_xc
+            16.0 * gamma * e_xc  # weights 6 C(0) - 8 C(m) + 2 C(2m)
             + e_rest
             # longdouble combination and sum over blocks (<= nb + nbatch + 8 sequential
             # operations), float64 inputs
@@ -784,18 +1075,14 @@ def _fast_impl(
                     s_all[sl.start + i, g0:g1] = _direct_rows(xr, mv)
                 continue
             s, b = _band_rows(xr, band, big_k)
-            if big_k == 0:
-                # m of a folded band (see _plan) whose whole-record bound fails: blocks first
-                retry = np.nonzero(
-                    (band <= n // (3 * _BETA)) & ~np.all(b <= _TOL * s.astype(np.float64), axis=0)
-                )[0]
+            # m whose bound fails: finer blocks first (see _plan), then the direct fallback
+            for retry in _retry_groups(xr, band, big_k, s, b, force == "fast"):
                 sub = band[retry]
-                k_sub = _BETA * int(sub[-1]) if sub.size else 0
-                if sub.size and (
-                    force == "fast"
-                    or _NS_DIRECT * float((n - 2 * sub).sum()) > _band_fast_cost(n, sub, k_sub)
-                ):  # else: a few m, left to the direct fallback
-                    s[:, retry], b[:, retry] = _band_rows(xr, sub, k_sub)
+                s_r, b_r = _band_rows(xr, sub, _BETA * int(sub[-1]))
+                # keep whichever result is accurate enough (the coarse one where both are)
+                better = b_r <= _TOL * s_r.astype(np.float64)
+                s[:, retry] = np.where(better, s_r, s[:, retry])
+                b[:, retry] = np.where(better, b_r, b[:, retry])
             s_all[sl, g0:g1] = s.T.astype(np.float64)
             b_all[sl, g0:g1] = b.T
         if fallback:

@@ -291,7 +291,6 @@ def test_many_batches_spectrum_summation_levels(monkeypatch) -> None:
     from allan_ros import fast
 
     monkeypatch.setattr(fast, "_BATCH", 1 << 9)
-    monkeypatch.setattr(fast, "_LEVEL", 4)
     x = make("flicker", 30_000, 2, 95)
     ms = np.arange(1, 15_000)
     s, _, bound, direct, _ = _fast_impl(x, ms, fallback=False, force="fast")
@@ -302,18 +301,17 @@ def test_many_batches_spectrum_summation_levels(monkeypatch) -> None:
     assert np.all(np.abs(s2 - ref) <= REL * ref)
 
 
-def test_last_band_folds_into_whole_record_form() -> None:
-    """The band holding n / 24 joins the whole-record form when n / m_lo <= 128."""
-    from allan_ros.fast import _BETA, _RHO
+def test_plan_is_one_blocked_band_then_the_whole_record() -> None:
+    """m <= min(256, n / 24) in blocks of 8 m_hi; every longer m in the whole-record form."""
+    from allan_ros.fast import _BETA, _RHO_FIRST
 
-    for n in (30_000, 514_000, 4_320_000):
+    for n in (30, 3001, 30_000, 514_000, 4_320_000):
         ms = np.arange(1, (n - 1) // 2 + 1)
         bands = _plan(n, ms)
-        whole = [b for b, big_k in bands if big_k == 0]
-        assert len(whole) == 1 and bands[-1][1] == 0
-        m_lo = int(whole[0][0])
-        # folded: the whole band starts at a band edge below n / 24 (n / m_lo <= rho beta)
-        assert m_lo - 1 < n // (3 * _BETA) and n <= _RHO * _BETA * (m_lo - 1)
+        top = min(_RHO_FIRST, n // (3 * _BETA))
+        assert bands[0][1] == _BETA * top and bands[0][0][-1] == top
+        assert bands[-1][1] == 0 and bands[-1][0][0] == top + 1
+        assert len(bands) == 2
 
 
 def test_folded_band_retried_in_blocks_where_whole_bound_fails(monkeypatch) -> None:
@@ -362,29 +360,32 @@ def test_folded_band_few_failing_m_go_direct(monkeypatch) -> None:
 
 
 def test_longdouble_prefix_sums_of_squares_and_their_bound() -> None:
-    """The prefix sums of z^2 are longdouble, within g * total of the exact sums, and their
-    bound term 12 g E of the whole-record form is below u E (it was ~1700 u E in float64)."""
+    """The prefix sums of z^2 are longdouble, within g * total of the exact sums at every index
+    asked for (block edges, partial blocks, both ends), and their bound term 12 g E of the
+    whole-record form is below u E (it was ~1700 u E in float64)."""
     from fractions import Fraction
 
-    from allan_ros.fast import _U, _U_LD, _prefix_sq
+    from allan_ros.fast import _U, _U_LD, _prefix_sq_at
 
     rng = np.random.default_rng(101)
     n = 3000
     z = rng.standard_normal((2, n)) * np.array([[1.0], [1e6]])
     z[1, ::7] *= 1e-9  # wide dynamic range
-    p, g = _prefix_sq(z)
-    assert p.dtype == np.longdouble and p.shape == (2, n + 1)
+    idx = np.array([n, 0, 1, 31, 32, 33, 1024, 1025, 2999, 1500, 31, n - 1])
+    p, g = _prefix_sq_at(z, idx)
+    assert p.dtype == np.longdouble and p.shape == (2, idx.size)
     assert g <= 200 * _U_LD
     if np.finfo(np.longdouble).nmant >= 63:  # 80-bit x87 extended precision
         assert 12 * g < _U
     for r in range(2):
-        exact = Fraction(0)
-        for k in range(n + 1):
-            if k in (0, 1, 31, 32, 33, 1024, 1025, n - 1, n):
-                err = abs(Fraction(*p[r, k].as_integer_ratio()) - exact)
-                assert err <= Fraction(g) * Fraction(*p[r, n].as_integer_ratio()), (r, k)
-            if k < n:
-                exact += Fraction(z[r, k]) ** 2
+        exact = [Fraction(0)]
+        for k in range(n):
+            exact.append(exact[-1] + Fraction(z[r, k]) ** 2)
+        total = Fraction(*p[r, 0].as_integer_ratio())
+        for j, t in enumerate(idx.tolist()):
+            err = abs(Fraction(*p[r, j].as_integer_ratio()) - exact[t])
+            assert err <= Fraction(g) * total, (r, t)
+        assert exact[n] > 0 and abs(total - exact[n]) <= Fraction(g) * exact[n]
 
 
 def test_per_m_head_bound_is_valid_and_tighter() -> None:
@@ -406,30 +407,132 @@ def test_per_m_head_bound_is_valid_and_tighter() -> None:
         assert abs(Fraction(h[0, i]) - exact) <= Fraction(b[0, i])
 
 
-def test_tight_bound_accepts_the_whole_record_form_on_drifting_data(monkeypatch) -> None:
-    """Gyro-like angle (white + rate random walk + bias, as in bench/): with the longdouble
-    prefix sums and per-m head bounds, the whole-record form is accepted at every m of the
-    folded band (no retry in blocks); the raw result is within its bound at every m."""
+def test_retry_after_the_whole_record_form(monkeypatch) -> None:
+    """Gyro-like angle (white + rate random walk + bias, as in bench/) and rate random walk:
+    the whole-record form serves the long m; the m whose bound fails are redone in blocks,
+    each in one retry band at most; the raw result is within its bound at every m and the
+    final one equals the direct sums."""
     from allan_ros import fast
 
     calls = []
     real = fast._band_rows
 
     def spy(xr, ms, big_k):
-        calls.append((int(ms[0]), big_k))
+        calls.append((int(ms[0]), int(ms[-1]), big_k))
         return real(xr, ms, big_k)
 
     monkeypatch.setattr(fast, "_band_rows", spy)
     rng = np.random.default_rng(103)
     n = 200_000
-    rate = 0.08 * rng.standard_normal(n) + np.cumsum(rng.standard_normal(n)) * 3e-5 + 1.0
-    x = dyadic_angle((rate - rate.mean())[:, None], q=26)
+    rate = 0.08 * rng.standard_normal(n) + np.cumsum(rng.standard_normal(n)) * 1e-4 + 1.0
+    gyro = dyadic_angle((rate - rate.mean())[:, None], q=26)
     ms = np.unique(np.round(np.logspace(0, np.log10((n - 1) // 2), 300)).astype(np.int64))
-    s, _, bound, direct, _ = _fast_impl(x, ms, fallback=False, force="fast")
-    ref = direct_reference(x, ms)
-    assert np.all(np.abs(s - ref) <= bound)
-    whole = [lo for lo, big_k in calls if big_k == 0]
-    assert len(whole) == 1
-    assert all(big_k == 0 or lo < whole[0] for lo, big_k in calls)  # no retry in blocks
-    sel = ms >= whole[0]
-    assert np.all(bound[sel][:-1] <= 1e-10 * s[sel][:-1])
+    for x in (gyro, make("random_walk", n, 1, 104)):
+        calls.clear()
+        s, _, bound, _, _ = _fast_impl(x, ms, fallback=False)
+        ref = direct_reference(x, ms)
+        assert np.all(np.abs(s - ref) <= bound)
+        whole = next(lo for lo, _, big_k in calls if big_k == 0)
+        retried = [(lo, hi) for lo, hi, big_k in calls if big_k and lo >= whole]
+        assert len(retried) == 1 and retried[0][1] <= n // 24
+        s2, _ = oavar_sums_fast(x, ms)
+        assert np.all(np.abs(s2 - ref) <= REL * ref)
+
+
+def test_retry_groups_follow_the_predicted_bound(monkeypatch) -> None:
+    """The retry groups reach as far down as the predicted bound of their block length
+    allows: small block energies give one group over all failing m, large ones groups of
+    ratio _RHO; a group whose direct sums are cheaper is left to the direct fallback."""
+    from allan_ros import fast
+
+    n = 1_000_000
+    xr = np.zeros((1, n))
+    band = np.unique(np.round(np.logspace(np.log10(300), np.log10(40_000), 200)).astype(int))
+    s = np.ones((1, band.size))
+    b = np.full((1, band.size), 1e-6)  # every m failed (but S is trustworthy: b < S / 10)
+    monkeypatch.setattr(fast, "_block_energy", lambda xr, k: np.array([1e-9]))
+    groups = fast._retry_groups(xr, band, 0, s, b)
+    assert len(groups) == 1 and groups[0].size == band.size
+    monkeypatch.setattr(fast, "_block_energy", lambda xr, k: np.array([1e9]))
+    groups = fast._retry_groups(xr, band, 0, s, b)
+    assert len(groups) == 2 and sum(g.size for g in groups) == band.size
+    for g in groups:
+        assert band[g[-1]] < fast._RHO * band[g[0]]
+    few = band[-3:]
+    assert fast._retry_groups(xr, few, 0, s[:, -3:], b[:, -3:]) == []  # direct is cheaper
+
+
+def test_long_lags_as_dot_products_on_a_dense_grid() -> None:
+    """Dense grids: the whole-record autocorrelation stops at a lag cut below the longest lag
+    (shorter FFT, also in the two-level form); the longer lags are dot products. Exact
+    within the bound and rel 1e-9 after the fallback, on both FFT paths."""
+    from allan_ros.fast import _AC_MIN, _lag_cut
+
+    for n, kind, seed in [(60_000, "flicker", 121), (_AC_MIN + 40_000, "white", 122)]:
+        x = make(kind, n, 1, seed)
+        ms = np.unique(np.round(np.logspace(0, np.log10((n - 1) // 2), 120)).astype(np.int64))
+        whole = ms[ms > 256]
+        assert _lag_cut(n, whole) < 2 * whole[-1]
+        s, _, bound, _, _ = _fast_impl(x, ms, fallback=False, force="fast")
+        ref = direct_reference(x, ms)
+        assert np.all(np.abs(s - ref) <= bound)
+        check_all_m(x[:, 0], ms)
+
+
+def test_junction_identity_exact_and_within_bound() -> None:
+    """G_b - H_{b+1} from prefix sums and the fitted line difference equals the dot products
+    of the two detrended blocks over their common samples (exact rational arithmetic),
+    within the returned bound, under a large bias and slope (lines differ between blocks)."""
+    from fractions import Fraction
+
+    from allan_ros.fast import _LD, _detrend_rows, _junctions
+
+    rng = np.random.default_rng(111)
+    big_k, m_hi = 64, 8
+    lz = big_k + 2 * m_hi
+    j = np.arange(2 * big_k + lz)
+    x = 5e3 + 37.0 * j + np.cumsum(np.cumsum(rng.standard_normal(j.size))) * 0.3
+    blocks = np.stack([x[:lz], x[big_k : big_k + lz]])
+    _detrend_rows(blocks)
+    ms = np.arange(1, m_hi + 1)
+    v, w = blocks[0, big_k:], blocks[1]
+    a2 = np.array([[w[: 2 * m] @ w[: 2 * m] for m in ms]]) * (1 + 1e-9)
+    b2 = np.array([[v[: 2 * m] @ v[: 2 * m] for m in ms]]) * (1 + 1e-9)
+    tot, mag, err = _junctions(blocks[1:], blocks[:1, big_k:], ms, a2, b2)
+    assert tot.dtype == _LD and np.all(mag > 0)
+    for i, m in enumerate(ms.tolist()):
+        g = sum(Fraction(v[t]) * Fraction(v[t + m]) for t in range(m))
+        h = sum(Fraction(w[t]) * Fraction(w[t + m]) for t in range(m))
+        got = Fraction(*tot[i].as_integer_ratio())
+        assert abs(got - (g - h)) <= Fraction(err[i]), m
+        assert err[i] < 1e-12 * float(abs(g) + abs(h))  # and the bound is tight
+    # the lines differ between the blocks: the correction is not trivially zero
+    assert np.all(np.abs(tot.astype(float)) > 0)
+
+
+def test_blocked_band_needs_two_head_sums_per_row(monkeypatch) -> None:
+    """Only the first block's head and the last block's tail are dot products, however many
+    blocks and batches; the junctions telescope (and the result stays within its bound)."""
+    from allan_ros import fast
+
+    calls = []
+    real = fast._heads
+
+    def spy(z, ms, e_pref=None):
+        calls.append(z.shape[0])
+        return real(z, ms, e_pref)
+
+    monkeypatch.setattr(fast, "_heads", spy)
+    monkeypatch.setattr(fast, "_BATCH", 1 << 11)  # several batches: junctions across them
+    ms = np.arange(20, 257)
+    for kind, seed in [("ramp", 112), ("white_bias", 113)]:
+        calls.clear()
+        x = make(kind, 40_000, 2, seed)
+        s, b, nfull = fast._block_band(np.ascontiguousarray(x.T), ms, 8 * 256)
+        assert nfull > 10 and calls == [1, 1, 1, 1]
+        ref = np.stack(  # sums over j < nfull K only
+            [direct_reference(x[: nfull * 2048 + 2 * m], np.array([m]))[0] for m in ms.tolist()]
+        )
+        assert np.all(np.abs(s.astype(np.float64) - ref.T) <= b)
+        if kind == "white_bias":  # well conditioned: accurate enough without any fallback
+            assert np.all(b <= 1e-10 * ref.T)
