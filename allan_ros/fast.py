@@ -123,6 +123,7 @@ IEEE Std 952-1997, Annex C. N. J. Higham, "Accuracy and Stability of Numerical A
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -166,6 +167,25 @@ _THREAD_LOCAL = threading.local()
 def _workers() -> int:
     """FFT threads: 1 inside the column thread pool, 2 otherwise."""
     return getattr(_THREAD_LOCAL, "fft_workers", _MAX_THREADS)
+
+
+def _scratch(name: str, shape: tuple[int, ...], dtype: type) -> np.ndarray:
+    """A scratch array from this thread's workspace for the current call (reused by the
+    columns and bands of one :func:`oavar_sums_fast` call: fresh allocations of hundreds of
+    MB cost page faults, ~1 ns per byte here), or a new array outside a call."""
+    ws = getattr(_THREAD_LOCAL, "ws", None)
+    if ws is None:
+        return np.empty(shape, dtype)
+    size = math.prod(shape)
+    buf = ws.get(name)
+    if buf is None or buf.size < size or buf.dtype != np.dtype(dtype):
+        buf = np.empty(size, dtype)
+        ws[name] = buf
+    return buf[:size].reshape(shape)
+
+
+# numpy >= 2.0 writes FFTs into a given array (scipy.fft always allocates its output)
+_FFT_OUT = "out" in inspect.signature(np.fft.rfft).parameters
 
 
 # --------------------------------------------------------------------------- validation
@@ -493,15 +513,18 @@ def _dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _heads(
-    z: np.ndarray, ms: np.ndarray, e_pref: np.ndarray | None = None
+    z: np.ndarray, ms: np.ndarray, e_pref: np.ndarray | None = None, tail: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Head sums ``sum_{i<m} z_i z_{i+m}`` (r, k) for sorted ``ms`` and their error bounds.
 
     ``e_pref`` (r, k), optional: upper bounds of ``sum_{i<2m} z_i^2`` per ``m``. The blocked
     dot products then use ``sum_{i<m} |z_i z_{i+m}| <= e_pref / 2`` (AM-GM) instead of the
-    energy of ``z[:, :2 m_hi]``; the divide and conquer keeps the global bound.
+    energy of ``z[:, :2 m_hi]``; the divide and conquer keeps the global bound. ``tail``:
+    the head sums of the reversed rows, ``sum_{n-2m <= j < n-m} z_j z_{j+m}`` (``e_pref``
+    then bounds ``sum_{j >= n-2m} z_j^2``), without a reversed copy unless the divide and
+    conquer is used.
     """
-    r = z.shape[0]
+    r, n = z.shape
     lmax = int(ms[-1])
     big_m = max(_BASE, 1 << lmax.bit_length())
     cost_dc = _NS_DC * big_m * max(1.0, math.log2(big_m)) ** 2 / 4.0
@@ -509,12 +532,18 @@ def _heads(
     if cost_direct <= cost_dc:
         out = np.empty((r, ms.size))
         for i, m in enumerate(ms.tolist()):
-            out[:, i] = _dot_rows(z[:, :m], z[:, m : 2 * m])
+            if tail:
+                out[:, i] = _dot_rows(z[:, n - 2 * m : n - m], z[:, n - m :])
+            else:
+                out[:, i] = _dot_rows(z[:, :m], z[:, m : 2 * m])
         g = _U * (np.minimum(ms, _DOT_BLOCK) + 24.0 + np.log2(ms.astype(np.float64)))
         if e_pref is not None:
             return out, 0.5 * e_pref * g[None, :]
-        energy = np.einsum("ij,ij->i", z[:, : 2 * lmax], z[:, : 2 * lmax])
+        win = z[:, n - 2 * lmax :] if tail else z[:, : 2 * lmax]
+        energy = np.einsum("ij,ij->i", win, win)
         return out, energy[:, None] * g[None, :]
+    if tail:
+        z = np.ascontiguousarray(z[:, n - 2 * lmax :][:, ::-1])
     energy = np.einsum("ij,ij->i", z[:, : 2 * lmax], z[:, : 2 * lmax])
     hh, g0 = _heads_dc(z, lmax)
     return hh[:, ms], np.broadcast_to((g0 * energy)[:, None], (r, ms.size))
@@ -555,9 +584,13 @@ def _autocorr_blocked(z: np.ndarray, lmax: int) -> np.ndarray:
     dmax = min(pb - 1, lmax // bsz)
     nd = min(pb, dmax + 2)  # offsets d <= dmax + 1 are used
     workers = _workers()
-    zb = np.zeros((pb, bsz))
+    zb = _scratch("ac_blocks", (pb, bsz), np.float64)
     zb.reshape(-1)[:n] = z
-    f = sfft.rfft(zb, 2 * bsz, axis=1, workers=workers)  # (P, B + 1)
+    zb.reshape(-1)[n:] = 0.0
+    if _FFT_OUT:
+        f = np.fft.rfft(zb, 2 * bsz, axis=1, out=_scratch("ac_spec", (pb, bsz + 1), np.complex128))
+    else:
+        f = sfft.rfft(zb, 2 * bsz, axis=1, workers=workers)  # (P, B + 1)
     del zb
     width = max(1, (1 << 20) // npad)
     for c0 in range(0, bsz + 1, width):
@@ -648,9 +681,8 @@ def _whole_form(z: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     err = np.zeros((r, k))
     if near.any():
         mn = ms[near]
-        m_hi = int(mn[-1])
         hd, e_h = _heads(z, mn, e_hd[:, near])
-        tl, e_t = _heads(np.ascontiguousarray(z[:, n - 2 * m_hi :][:, ::-1]), mn, e_tl[:, near])
+        tl, e_t = _heads(z, mn, e_tl[:, near], tail=True)
     for i in np.nonzero(~near)[0].tolist():
         m = int(ms[i])
         a_m = _dot_rows(z[:, : n - 2 * m], z[:, m : n - m])
@@ -770,6 +802,11 @@ def _block_energy(xr: np.ndarray, big_k: int) -> np.ndarray:
     return out
 
 
+def _cumsum_depth(n: int) -> int:
+    """Sequential additions of an entry of :func:`_cumsum_rows` over ``n`` elements."""
+    return n if n <= _CS_BLOCK else _CS_BLOCK + 1 + _cumsum_depth(-(-n // _CS_BLOCK))
+
+
 def _retry_groups(
     xr: np.ndarray,
     band: np.ndarray,
@@ -777,6 +814,7 @@ def _retry_groups(
     s: np.ndarray,
     b: np.ndarray,
     force: bool = False,
+    predict: bool = True,
 ) -> list[np.ndarray]:
     """Index arrays into ``band`` to redo in finer blocks, sized by the data's conditioning.
 
@@ -784,11 +822,12 @@ def _retry_groups(
     a finer block length serves (``m <= m_cap`` for the whole-record band, ``_BETA m < K``
     for a blocked one). From the longest down, each group takes ``K = _BETA m_top`` and
     reaches down as far as the predicted bound of that block length allows,
-    ``SAFETY 16 gamma(K) E(K) (1 + 2 m_top / K) <= _TOL S(m) / 4`` (``E(K)``: the energy of
-    the record cut into detrended blocks of ``K``, :func:`_block_energy`; ``S(m)``: the
-    failed result, good enough where its bound is below ``S / 10``), and at least to
-    ``m_top / _RHO``. Groups whose direct sums are cheaper are left to the direct fallback
-    (``force``: never).
+    ``SAFETY E(K) (1 + 2 m_top / K) (16 gamma(K) + 10 g_cs w) <= _TOL S(m) / 8`` (the
+    correlation and the prefix sums of squares, ``w = 2 m_top / (K + 2 m_top)`` their share
+    of the energy; ``E(K)``: the energy of the record cut into detrended blocks of ``K``,
+    :func:`_block_energy`; ``S(m)``: the failed result, good enough where its bound is below
+    ``S / 10``), and at least to ``m_top / _RHO`` (only that far: ``predict=False``). Groups
+    whose direct sums are cheaper are left to the direct fallback (``force``: never).
     """
     r, n = xr.shape
     sf = s.astype(np.float64)
@@ -803,11 +842,19 @@ def _retry_groups(
     while left.size:
         top = int(band[left[-1]])
         k_g = _BETA * top
-        _, _, _, _, gamma = _block_geometry(n, k_g, top)
-        pred_num = _SAFETY * 16.0 * gamma * _block_energy(xr, k_g) * (1.0 + 2.0 * top / k_g)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fits = np.all(pred_num[:, None] <= 0.25 * _TOL * s_est[:, left], axis=0)
-        fits |= band[left] * _RHO > top
+        fits = band[left] * _RHO > top
+        if predict:
+            _, _, _, _, gamma = _block_geometry(n, k_g, top)
+            share = 2.0 * top / (k_g + 2.0 * top)
+            g_cs = _U * (_cumsum_depth(2 * top) + 2)
+            pred_num = (
+                _SAFETY
+                * _block_energy(xr, k_g)
+                * (1.0 + 2.0 * top / k_g)
+                * (16.0 * gamma + 10.0 * g_cs * share)
+            )
+            with np.errstate(divide="ignore", invalid="ignore"):
+                fits |= np.all(pred_num[:, None] <= 0.125 * _TOL * s_est[:, left], axis=0)
         j = left.size
         while j > 0 and fits[j - 1]:
             j -= 1
@@ -1030,12 +1077,19 @@ def _block_band(xr: np.ndarray, ms: np.ndarray,
     return s_out, b_out, nfull
 
 
+def _copy(a: np.ndarray) -> np.ndarray:
+    """Contiguous copy of ``a`` in the workspace (see :func:`_scratch`)."""
+    out = _scratch("whole_z", a.shape, np.float64)
+    np.copyto(out, a)
+    return out
+
+
 def _band_rows(xr: np.ndarray, ms: np.ndarray, big_k: int) -> tuple[np.ndarray, np.ndarray]:
     """Fast sums (longdouble) and bounds (r, k) of one band for rows ``xr`` (r, N)."""
     if big_k == 0:
-        return _whole_form(xr.copy(), ms)
+        return _whole_form(_copy(xr), ms)
     s_tot, b_tot, nfull = _block_band(xr, ms, big_k)
-    s_last, b_last = _whole_form(xr[:, nfull * big_k :].copy(), ms)
+    s_last, b_last = _whole_form(_copy(xr[:, nfull * big_k :]), ms)
     return s_tot + s_last, b_tot + b_last
 
 
@@ -1063,6 +1117,8 @@ def _fast_impl(
     def run_group(g0: int, g1: int, threaded: bool) -> None:
         if threaded:
             _THREAD_LOCAL.fft_workers = 1
+            if not hasattr(_THREAD_LOCAL, "ws"):  # a pool thread of this call
+                _THREAD_LOCAL.ws = {}
         xr = np.ascontiguousarray(arr[:, g0:g1].T)
         pos = 0
         for band, big_k in bands:
@@ -1079,6 +1135,14 @@ def _fast_impl(
             for retry in _retry_groups(xr, band, big_k, s, b, force == "fast"):
                 sub = band[retry]
                 s_r, b_r = _band_rows(xr, sub, _BETA * int(sub[-1]))
+                # where even the data-sized blocks fail: bands of ratio _RHO, once
+                for fine in _retry_groups(xr, sub, _BETA * int(sub[-1]), s_r, b_r,
+                                          force == "fast", predict=False):
+                    sub2 = sub[fine]
+                    s_f, b_f = _band_rows(xr, sub2, _BETA * int(sub2[-1]))
+                    better = b_f <= _TOL * s_f.astype(np.float64)
+                    s_r[:, fine] = np.where(better, s_f, s_r[:, fine])
+                    b_r[:, fine] = np.where(better, b_f, b_r[:, fine])
                 # keep whichever result is accurate enough (the coarse one where both are)
                 better = b_r <= _TOL * s_r.astype(np.float64)
                 s[:, retry] = np.where(better, s_r, s[:, retry])
@@ -1101,8 +1165,12 @@ def _fast_impl(
             for fut in [pool.submit(run_group, g0, g1, True) for g0, g1 in groups]:
                 fut.result()
     else:
-        for g0, g1 in groups:
-            run_group(g0, g1, False)
+        _THREAD_LOCAL.ws = {}  # scratch arrays, reused by the column groups of this call
+        try:
+            for g0, g1 in groups:
+                run_group(g0, g1, False)
+        finally:
+            del _THREAD_LOCAL.ws
     return s_all[inverse], count, b_all[inverse], direct[inverse], one_d
 
 

@@ -409,8 +409,8 @@ def test_per_m_head_bound_is_valid_and_tighter() -> None:
 
 def test_retry_after_the_whole_record_form(monkeypatch) -> None:
     """Gyro-like angle (white + rate random walk + bias, as in bench/) and rate random walk:
-    the whole-record form serves the long m; the m whose bound fails are redone in blocks,
-    each in one retry band at most; the raw result is within its bound at every m and the
+    the whole-record form serves the long m; the m whose bound fails are redone in one
+    data-sized blocked band (and, where that fails too, in bands of ratio 16); the raw result is within its bound at every m and the
     final one equals the direct sums."""
     from allan_ros import fast
 
@@ -434,7 +434,9 @@ def test_retry_after_the_whole_record_form(monkeypatch) -> None:
         assert np.all(np.abs(s - ref) <= bound)
         whole = next(lo for lo, _, big_k in calls if big_k == 0)
         retried = [(lo, hi) for lo, hi, big_k in calls if big_k and lo >= whole]
-        assert len(retried) == 1 and retried[0][1] <= n // 24
+        assert retried and retried[0][1] <= n // 24
+        for lo, hi in retried[1:]:  # where the data-sized band fails: bands of ratio _RHO
+            assert retried[0][0] <= lo and hi <= retried[0][1] and hi < fast._RHO * lo
         s2, _ = oavar_sums_fast(x, ms)
         assert np.all(np.abs(s2 - ref) <= REL * ref)
 
