@@ -410,8 +410,8 @@ def test_per_m_head_bound_is_valid_and_tighter() -> None:
 def test_retry_after_the_whole_record_form(monkeypatch) -> None:
     """Gyro-like angle (white + rate random walk + bias, as in bench/) and rate random walk:
     the whole-record form serves the long m; the m whose bound fails are redone in one
-    data-sized blocked band (and, where that fails too, in bands of ratio 16); the raw result is within its bound at every m and the
-    final one equals the direct sums."""
+    data-sized blocked band (and, where that fails too, in bands of ratio 16); the raw
+    result is within its bound at every m and the final one equals the direct sums."""
     from allan_ros import fast
 
     calls = []
