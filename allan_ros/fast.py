@@ -161,6 +161,9 @@ _NS_DC = 12.0
 _NS_AC = 70.0  # whole-record autocorrelation, per FFT point (n + longest lag)
 _NS_DOT_LONG = 0.8  # dot products of long windows
 _MAX_THREADS = 2
+# No BLAS calls (matmul, np.dot) in this module: einsum instead. A BLAS call from a column
+# thread wakes OpenBLAS's own thread pool, whose spinning threads then take the core the
+# other column thread needs (dense bench: 5.1 s with matmul, 3.7 s without).
 _THREAD_LOCAL = threading.local()
 
 
@@ -253,7 +256,7 @@ def _make_basis(n: int) -> tuple[np.ndarray, np.ndarray, float]:
     np.subtract(j, 0.5 * (n - 1), out=basis[1])
     j.flags.writeable = False
     basis.flags.writeable = False
-    return j, basis, float(basis[1] @ basis[1])
+    return j, basis, float(np.einsum("j,j->", basis[1], basis[1]))
 
 
 _cached_basis = functools.lru_cache(maxsize=16)(_make_basis)
@@ -299,8 +302,7 @@ def _detrend_rows_chunked(z: np.ndarray) -> np.ndarray:
             cs = zc.sum(axis=1)
             s0 += cs
             s1 += a * cs
-            for i in range(r):  # 1-D dot: the fast BLAS path (a strided 2-D @ is not)
-                s1[i] += np.dot(zc[i], t[:w])
+            s1 += np.einsum("ij,j->i", zc, t[:w])
         mean = s0 / n
         kaq, kbq, q, lmax, ok = _quantised_line(mean, (s1 - mean * jsum) / sjj, n)
         if not np.any(ok):
@@ -346,7 +348,7 @@ def _detrend_rows(
     line = np.empty_like(z) if tmp is None else tmp
     for _ in range(2):
         # (r, 2): sum and centred first moment, one pass
-        mom = (basis @ z[0])[None, :] if r == 1 else (basis @ z.T).T
+        mom = np.einsum("kj,ij->ik", basis, z)
         kaq, kbq, q, lmax, ok = _quantised_line(mom[:, 0] / n, mom[:, 1] / sjj, n)
         if not np.any(ok):
             break
@@ -903,7 +905,7 @@ def _junctions(
     dv = v - w
     # least-squares line through v - w (any line is exact here; this one makes e smallest)
     tc = i_f - 0.5 * (w2 - 1)
-    beta = (dv @ tc) / float(tc @ tc)
+    beta = np.einsum("ij,j->i", dv, tc) / float(np.einsum("j,j->", tc, tc))
     alpha = dv.mean(axis=1) - beta * (0.5 * (w2 - 1))
     res = dv - (alpha[:, None] + beta[:, None] * i_f[None, :])
     cr, dep_r = _cumsum_rows(res * res)

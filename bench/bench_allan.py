@@ -4,8 +4,8 @@ Not a test: run by hand, ``python bench/bench_allan.py [--long] [--quick]``. For
 it generates synthetic gyro angle data (white rate noise + rate random walk + bias, per axis),
 then times in the same run:
 
-* ours: ``allan_ros.fast.oavar_sums_fast`` on every requested m (exact: checked against the
-  direct sum on a sample of m, rel 1e-9);
+* ours: ``allan_ros.fast.oavar_sums_fast`` on every requested m, median of ``--repeat`` runs
+  (exact: checked against the direct sum on a sample of m, rel 1e-9);
 * the direct numpy loop (one vectorised O(N) second difference per m) on a sample of m,
   extrapolated to all requested m by the sum of (N - 2m);
 * allantools ``oadev(data_type='phase', taus=...)`` on a sample of taus, extrapolated the same
@@ -87,7 +87,10 @@ def peak_rss_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
 
-def run(name: str, n: int, axes: int, fs: float, grid: str, n_sample: int, at_peers: bool) -> dict:
+def run(
+    name: str, n: int, axes: int, fs: float, grid: str, n_sample: int, at_peers: bool,
+    repeat: int = 1,
+) -> dict:
     print(f"\n== {name}: N = {n:,} x {axes} axes, fs = {fs:g} Hz, grid = {grid}")
     t0 = time.perf_counter()
     x = angle_data(n, axes, fs, seed=n % 1000)
@@ -95,12 +98,16 @@ def run(name: str, n: int, axes: int, fs: float, grid: str, n_sample: int, at_pe
     ms = np.arange(1, (n - 1) // 2 + 1) if grid == "all" else dense_grid(n)
     print(f"{ms.size:,} averaging factors")
     rss0 = peak_rss_gb()
-    t0 = time.perf_counter()
-    s, count = oavar_sums_fast(x, ms)
-    t_ours = time.perf_counter() - t0
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        s, count = oavar_sums_fast(x, ms)
+        times.append(time.perf_counter() - t0)
+    t_ours = float(np.median(times))
     rss1 = peak_rss_gb()
     print(
-        f"ours (fast.oavar_sums_fast): {t_ours:.2f} s   peak RSS {rss1:.2f} GiB "
+        f"ours (fast.oavar_sums_fast): median {t_ours:.2f} s of {repeat} runs "
+        f"(min {min(times):.2f} s, max {max(times):.2f} s)   peak RSS {rss1:.2f} GiB "
         f"(before: {rss0:.2f} GiB)"
     )
     # accuracy against the direct sum on a sample of m (always including the smallest m)
@@ -157,13 +164,15 @@ def main() -> None:
     ap.add_argument("--long", action="store_true", help="also run the 36 M x 6 scenario")
     ap.add_argument("--only-long", action="store_true", help="run only the 36 M x 6 scenario")
     ap.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs of ours per scenario, median reported (default 3; long: 1)")
     args = ap.parse_args()
     print(f"load average at start: {os.getloadavg()[0]:.1f} (2 cores)")
     scale = 10 if args.quick else 1
     results = []
     if not args.only_long:
-        results.append(run("all-m", 514_000 // scale, 3, 100.0, "all", 6, True))
-        results.append(run("dense", 4_320_000 // scale, 6, 400.0, "dense", 12, True))
+        results.append(run("all-m", 514_000 // scale, 3, 100.0, "all", 6, True, args.repeat))
+        results.append(run("dense", 4_320_000 // scale, 6, 400.0, "dense", 12, True, args.repeat))
     if args.long or args.only_long:
         results.append(run("long", 36_000_000 // scale, 6, 1000.0, "dense", 3, False))
     print("\nsummary:")
