@@ -150,8 +150,12 @@ _BATCH = 1 << 18  # elements per batch of blocks
 _BASIS_CACHE_MAX = 1 << 21  # longest cached line basis (samples)
 _AC_BLOCK = 1 << 15  # block of the two-level autocorrelation (samples)
 _AC_MIN = 1 << 18  # records longer than this use it
+_AC_CHUNK = 1 << 22  # samples per chunk of its block spectra
 _DT_CHUNK = 1 << 16  # chunk of the detrending of long rows
 _GROUP = 1 << 23  # elements per group of columns processed together
+# column threads up to this record length: each thread holds a workspace of ~25 bytes per
+# sample (36 M samples x 6 columns: 3.5 GiB peak in all with two threads, 1.9x faster)
+_THREADS_MAX_N = 1 << 26
 # rough costs in ns per element (measured on the 2-core development machine)
 _NS_DIRECT = 9.0
 _NS_BLOCK = 60.0
@@ -586,14 +590,21 @@ def _autocorr_blocked(z: np.ndarray, lmax: int) -> np.ndarray:
     dmax = min(pb - 1, lmax // bsz)
     nd = min(pb, dmax + 2)  # offsets d <= dmax + 1 are used
     workers = _workers()
-    zb = _scratch("ac_blocks", (pb, bsz), np.float64)
-    zb.reshape(-1)[:n] = z
-    zb.reshape(-1)[n:] = 0.0
-    if _FFT_OUT:
-        f = np.fft.rfft(zb, 2 * bsz, axis=1, out=_scratch("ac_spec", (pb, bsz + 1), np.complex128))
-    else:
-        f = sfft.rfft(zb, 2 * bsz, axis=1, workers=workers)  # (P, B + 1)
-    del zb
+    # block spectra (P, B + 1), straight from z in chunks of rows (no padded copy of z)
+    f = _scratch("ac_spec", (pb, bsz + 1), np.complex128)
+    full = n // bsz
+    rows = max(1, _AC_CHUNK // bsz)
+    for r0 in range(0, pb, rows):
+        r1 = min(pb, r0 + rows)
+        if r1 <= full:
+            blk = z[r0 * bsz : r1 * bsz].reshape(r1 - r0, bsz)
+        else:  # the last, partial block, zero padded
+            blk = np.zeros((r1 - r0, bsz))
+            blk.reshape(-1)[: n - r0 * bsz] = z[r0 * bsz :]
+        if _FFT_OUT:
+            np.fft.rfft(blk, 2 * bsz, axis=1, out=f[r0:r1])
+        else:
+            f[r0:r1] = sfft.rfft(blk, 2 * bsz, axis=1, workers=workers)
     width = max(1, (1 << 20) // npad)
     for c0 in range(0, bsz + 1, width):
         c1 = min(bsz + 1, c0 + width)
@@ -1161,7 +1172,7 @@ def _fast_impl(
 
     group = max(1, _GROUP // n)
     groups = [(g0, min(c, g0 + group)) for g0 in range(0, c, group)]
-    if len(groups) > 1 and n <= _GROUP:
+    if len(groups) > 1 and n <= _THREADS_MAX_N:
         # columns are independent: two threads (numpy and pocketfft release the GIL)
         with ThreadPoolExecutor(max_workers=_MAX_THREADS) as pool:
             for fut in [pool.submit(run_group, g0, g1, True) for g0, g1 in groups]:

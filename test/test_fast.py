@@ -260,6 +260,26 @@ def test_two_level_autocorrelation_matches_plain_fft() -> None:
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * (z @ z))
 
 
+def test_two_level_autocorrelation_short_lags_and_many_row_chunks(monkeypatch) -> None:
+    """Lags up to a cut well below n (shorter FFT along the blocks), with the block spectra
+    computed in several chunks of rows (small blocks) and a partial last block; also on the
+    scipy path (numpy < 2 has no FFT out=)."""
+    from allan_ros import fast
+
+    monkeypatch.setattr(fast, "_AC_BLOCK", 64)
+    monkeypatch.setattr(fast, "_AC_CHUNK", 64 * 7)  # 7 rows per chunk
+    rng = np.random.default_rng(72)
+    for fft_out in (True, False):
+        monkeypatch.setattr(fast, "_FFT_OUT", fft_out)
+        for n, lmax in [(64 * 200 + 13, 64 * 60 + 5), (64 * 150, 64 * 149 + 63), (64 * 90, 64)]:
+            z = rng.standard_normal(n)
+            got = fast._autocorr_blocked(z, lmax)
+            assert got.shape == (lmax + 1,)
+            lags = np.unique(np.linspace(0, lmax, 40).astype(int))
+            exact = np.array([z[: n - lag] @ z[lag:] for lag in lags])
+            np.testing.assert_allclose(got[lags], exact, rtol=0, atol=1e-12 * (z @ z))
+
+
 def test_long_record_whole_form_and_bound() -> None:
     """Records above _AC_MIN (two-level autocorrelation in the whole-record form)."""
     from allan_ros.fast import _AC_MIN
