@@ -156,6 +156,7 @@ _GROUP = 1 << 23  # elements per group of columns processed together
 # column threads up to this record length: each thread holds a workspace of ~25 bytes per
 # sample (36 M samples x 6 columns: 3.5 GiB peak in all with two threads, 1.9x faster)
 _THREADS_MAX_N = 1 << 26
+_GATE_MIN_N = 1 << 23  # whole-record forms at least this long run one at a time (threads)
 # rough costs in ns per element (measured on the 2-core development machine)
 _NS_DIRECT = 9.0
 _NS_BLOCK = 60.0
@@ -180,7 +181,9 @@ def _scratch(name: str, shape: tuple[int, ...], dtype: type) -> np.ndarray:
     """A scratch array from this thread's workspace for the current call (reused by the
     columns and bands of one :func:`oavar_sums_fast` call: fresh allocations of hundreds of
     MB cost page faults, ~1 ns per byte here), or a new array outside a call."""
-    ws = getattr(_THREAD_LOCAL, "ws", None)
+    ws = getattr(_THREAD_LOCAL, "ws_gated", None)
+    if ws is None:
+        ws = getattr(_THREAD_LOCAL, "ws", None)
     if ws is None:
         return np.empty(shape, dtype)
     size = math.prod(shape)
@@ -1097,12 +1100,28 @@ def _copy(a: np.ndarray) -> np.ndarray:
     return out
 
 
+def _whole_gated(xr: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_whole_form` of a copy of ``xr``. With column threads, the whole-record forms of
+    long rows (the record-sized workspace: ~24 bytes per sample) run one at a time, in one
+    workspace shared by the threads, while the other thread goes on with its blocked bands:
+    the peak memory of one workspace, not two."""
+    gate = getattr(_THREAD_LOCAL, "gate", None)
+    if gate is None or xr.shape[1] < _GATE_MIN_N:
+        return _whole_form(_copy(xr), ms)
+    with gate[0]:
+        _THREAD_LOCAL.ws_gated = gate[1]
+        try:
+            return _whole_form(_copy(xr), ms)
+        finally:
+            _THREAD_LOCAL.ws_gated = None
+
+
 def _band_rows(xr: np.ndarray, ms: np.ndarray, big_k: int) -> tuple[np.ndarray, np.ndarray]:
     """Fast sums (longdouble) and bounds (r, k) of one band for rows ``xr`` (r, N)."""
     if big_k == 0:
-        return _whole_form(_copy(xr), ms)
+        return _whole_gated(xr, ms)
     s_tot, b_tot, nfull = _block_band(xr, ms, big_k)
-    s_last, b_last = _whole_form(_copy(xr[:, nfull * big_k :]), ms)
+    s_last, b_last = _whole_gated(xr[:, nfull * big_k :], ms)
     return s_tot + s_last, b_tot + b_last
 
 
@@ -1127,11 +1146,14 @@ def _fast_impl(
     direct = np.zeros((ms.size, c), dtype=bool)
     bands = _plan(n, ms)
 
+    gate: tuple[threading.Lock, dict] = (threading.Lock(), {})
+
     def run_group(g0: int, g1: int, threaded: bool) -> None:
         if threaded:
             _THREAD_LOCAL.fft_workers = 1
             if not hasattr(_THREAD_LOCAL, "ws"):  # a pool thread of this call
                 _THREAD_LOCAL.ws = {}
+                _THREAD_LOCAL.gate = gate
         xr = np.ascontiguousarray(arr[:, g0:g1].T)
         pos = 0
         for band, big_k in bands:

@@ -558,3 +558,44 @@ def test_blocked_band_needs_two_head_sums_per_row(monkeypatch) -> None:
         assert np.all(np.abs(s.astype(np.float64) - ref.T) <= b)
         if kind == "white_bias":  # well conditioned: accurate enough without any fallback
             assert np.all(b <= 1e-10 * ref.T)
+
+
+def test_whole_record_forms_of_long_rows_run_one_at_a_time(monkeypatch) -> None:
+    """With column threads, whole-record forms of rows >= _GATE_MIN_N never overlap (their
+    record-sized workspace exists once), and the result equals the ungated one exactly."""
+    import threading
+    import time
+
+    from allan_ros import fast
+
+    x = make("flicker", 30_000, 4, 131)
+    ms = np.unique(np.round(np.logspace(0, np.log10(14_999), 150)).astype(np.int64))
+    monkeypatch.setattr(fast, "_GROUP", 30_000)  # one column per group: four threads' worth
+    ungated, _ = oavar_sums_fast(x, ms)
+    monkeypatch.setattr(fast, "_GATE_MIN_N", 1000)
+    lock = threading.Lock()
+    active, peak = [0], [0]
+    real = fast._whole_form
+
+    def spy(z, m):
+        if z.shape[1] < 1000:  # short remainders of blocked bands are not gated
+            return real(z, m)
+        with lock:
+            active[0] += 1
+            peak[0] = max(peak[0], active[0])
+        time.sleep(0.01)  # widen the window in which an overlap would show
+        try:
+            return real(z, m)
+        finally:
+            with lock:
+                active[0] -= 1
+
+    monkeypatch.setattr(fast, "_whole_form", spy)
+    gated, _ = oavar_sums_fast(x, ms)
+    assert peak[0] == 1
+    np.testing.assert_array_equal(gated, ungated)
+    monkeypatch.setattr(fast, "_GATE_MIN_N", 10**9)  # the spy sees the overlap without it
+    peak[0] = 0
+    oavar_sums_fast(x, ms)
+    assert peak[0] == 2
+    check_all_m(x, ms)
