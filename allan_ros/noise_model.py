@@ -537,6 +537,22 @@ def _check_sensor(sensor: str) -> str:
     return sensor
 
 
+#: At most this many curve points enter the fit (its error model is a k x k correlation
+#: matrix): denser curves (``taus='all'``: every m) are thinned to the points nearest a
+#: log-uniform grid, ~70 per decade on a 1-hour record at 400 Hz, which is far denser than
+#: the correlation length of overlapping Allan estimates; read-offs use the whole curve.
+FIT_MAX_POINTS = 400
+
+
+def _log_thin(t: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the sorted ``t`` (> 0) nearest ``k`` log-uniform points, both ends kept."""
+    grid = np.geomspace(t[0], t[-1], k)
+    hi = np.clip(np.searchsorted(t, grid), 1, t.size - 1)
+    lo = hi - 1
+    near = np.where(np.log(grid / t[lo]) < np.log(t[hi] / grid), lo, hi)
+    return np.unique(np.concatenate([[0], near, [t.size - 1]]))
+
+
 def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
              n_samples: int | None = None, fs: float | None = None) -> AxisFit:
     """Fit the five IEEE 952 terms to one Allan-variance curve.
@@ -596,6 +612,9 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
         nu = approx_edf(t, fs, int(n_samples), np.full(t.size, -1.0))
     else:
         nu = edf[ok][order]
+    if t.size > FIT_MAX_POINTS:  # dense grids ('all'): the fit's k x k correlation matrix
+        keep = _log_thin(t, FIT_MAX_POINTS)
+        t, a, nu = t[keep], a[keep], nu[keep]
     fitter = _Fitter(t, a, nu)
     c_hat, d_min = fitter.fit()
     if n_samples is not None and fs is not None:

@@ -486,3 +486,19 @@ def test_plot_written_and_progress(short_mcap: Path, tmp_path: Path,
     assert code == 0, err
     assert (tmp_path / "o" / "allan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "reading short.mcap [" in err and "100.0 %" in err
+
+
+def test_taus_all_every_m_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--taus all: every averaging factor in the curve and the outputs (the fit thins the
+    curve itself; it used to build a k x k matrix and fail on records of ~1e5 samples)."""
+    src = writers.write_mcap(tmp_path / "all.mcap", make_samples(600.0, seed=41))
+    code, out, err = run(capsys, src, "--out", tmp_path / "o", "--json", "--no-plot",
+                         "--taus", "all")
+    assert code == 0, err
+    rep = json.loads(out)
+    tau = np.array(rep["sensors"]["gyro"]["axes"]["x"]["curve"]["tau"])
+    m = np.round(tau * FS).astype(int)
+    np.testing.assert_array_equal(m, np.arange(1, m[-1] + 1))  # every m
+    assert m.size > 20_000
+    n = rep["sensors"]["gyro"]["axes"]["x"]["terms"]["white_noise"]
+    assert n["value"] == pytest.approx(GYRO_N, rel=0.05)

@@ -334,3 +334,29 @@ def test_pooled_results_carry_their_sample_count_to_the_fit() -> None:
     assert r.n_samples == 5000 == _n_samples_of(r)
     pooled = oadev_from_sums(10.0, [1, 2], [10.0, 20.0], [4000, 3996], n_samples=4002)
     assert _n_samples_of(pooled) == 4002
+
+
+def test_every_m_curve_is_thinned_for_the_fit() -> None:
+    """taus='all' curves (every m): the fit uses at most FIT_MAX_POINTS log-spaced points (its
+    k x k correlation matrix of 100 k points would need 80 GB) and gives the same terms as
+    the fit of a dense log grid of the same curve."""
+    from allan_ros.fast import oavar_sums_fast
+    from allan_ros.noise_model import FIT_MAX_POINTS
+
+    fs = 50.0
+    spec = NoiseSpec(white=2e-4, random_walk=2e-5)
+    x = generate(spec, fs, 200_000, axes=1, seed=7)[:, 0]
+    theta = np.concatenate([[0.0], np.cumsum(x) / fs])
+    m = np.arange(1, (theta.size - 1) // 2 + 1)
+    sums, count = oavar_sums_fast(theta, m)
+    tau = m / fs
+    avar = sums / (2.0 * tau**2 * count)
+    fit = fit_axis(tau, avar, None, sensor="accel", n_samples=x.size, fs=fs)
+    assert fit.points <= FIT_MAX_POINTS < m.size
+    n = fit.terms["white_noise"]
+    k = fit.terms["random_walk"]
+    assert n.identifiable and n.value == pytest.approx(2e-4, rel=0.02)
+    assert k.identifiable and k.value == pytest.approx(2e-5, rel=0.3)
+    sel = np.unique(np.round(np.geomspace(1, m[-1], 300)).astype(int)) - 1
+    ref = fit_axis(tau[sel], avar[sel], None, sensor="accel", n_samples=x.size, fs=fs)
+    assert n.value == pytest.approx(ref.terms["white_noise"].value, rel=0.01)
