@@ -738,6 +738,19 @@ def _sx(t: np.ndarray, f: float, alpha: int) -> np.ndarray:
     return val
 
 
+def _sx_rows(t: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """:func:`_sx` for alpha = 1 with a filter factor per row (``f`` (k, 1), finite)."""
+    h = 1.0 / f
+    val = f * f * (2.0 * _sw(t, 1) - _sw(t - h, 1) - _sw(t + h, 1))
+    at = np.abs(t)
+    big = (f > 1e3) & (at >= 0.5)
+    if np.any(big):
+        tb = np.where(big, at, 1.0)
+        hb = np.broadcast_to(h, t.shape)
+        val = np.where(big, -(2.0 * np.log(tb) + 3.0) + hb * hb / (6.0 * tb * tb), val)
+    return val
+
+
 def _sz(t: np.ndarray, f: float, alpha: int, d: int) -> np.ndarray:
     """Greenhall eq. 9: the d-th central difference (binomial weights) of sx at unit lag."""
     total = np.zeros_like(t, dtype=np.float64)
@@ -872,15 +885,94 @@ def _edf_for(kind: str, alpha: int, m: int, n_phase: int) -> float:
     return greenhall_edf(alpha, d, m, f, s, n_phase)
 
 
+def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
+    """:func:`greenhall_edf` of one noise type at many averaging factors ``m`` (k,), the same
+    numbers (the tests compare them): the branches with a closed form (Greenhall's Tables
+    1-3, and alpha = 2) are evaluated on arrays, the "few degrees of freedom" branch
+    (``M / S <= d + 1``: the longest taus) by a BasicSum over an array of ``S' = J / r``;
+    only the ``J <= 100`` branch (the shortest m) goes through the scalar function."""
+    d, overlapping, modified = _KIND_INFO[kind]
+    if m.size:
+        _edf_for(kind, alpha, int(m[0]), n_phase)  # the scalar function's argument checks
+    mf = m.astype(np.float64)
+    f_arr = np.ones_like(mf) if modified else mf
+    s_arr = mf if overlapping else np.ones_like(mf)
+    el = mf / f_arr + mf * d
+    if np.any(n_phase < el):
+        raise ValueError(f"N = {n_phase} phase points is shorter than the filter length")
+    big_m = 1.0 + np.floor(s_arr * (n_phase - el) / mf)
+    j = np.minimum(big_m, (d + 1) * s_arr)
+    r = big_m / s_arr
+    out = np.empty(m.size)
+    small = j <= _J_MAX
+    closed = ~small & (r > d + 1)
+    few = ~small & ~closed
+    # m = 1 of a modified kind is the unmodified variance: J <= 100 there, the scalar branch
+    if alpha == 2 and not modified:
+        small[:] = False  # alpha = 2 unmodified is closed form at every m
+        kk = np.ceil(r)
+        c0 = math.comb(2 * d, d)
+        acc = np.ones_like(r)
+        for k in range(1, d + 1):
+            acc += np.where(kk - 1 >= k, 2.0 * (1.0 - k / r) * (math.comb(2 * d, d - k) / c0) ** 2,
+                            0.0)
+        return big_m / acc
+    for i in np.flatnonzero(small).tolist():
+        out[i] = _edf_for(kind, alpha, int(m[i]), n_phase)
+    if np.any(closed):
+        rc = r[closed]
+        if modified:
+            a0, a1 = _table_row(_GR_TABLE1, alpha, d)
+            inv = (a0 - a1 / rc) / rc
+        elif alpha <= 0:
+            a0, a1 = _table_row(_GR_TABLE2, alpha, d)
+            inv = (a0 - a1 / rc) / rc
+        else:  # alpha == 1
+            a0, a1 = _table_row(_GR_TABLE2, 1, d)
+            b0, b1 = _GR_TABLE3[d - 1]
+            inv = (a0 - a1 / rc) / ((b0 + b1 * np.log(mf[closed])) ** 2 * rc)
+        out[closed] = 1.0 / inv
+    if np.any(few):
+        idx = np.flatnonzero(few)
+        if alpha == 1 and not modified:  # F' = S' = J / r varies with m
+            b0, b1 = _GR_TABLE3[d - 1]
+            jj = np.arange(_J_MAX + 1, dtype=np.float64)
+            w = 2.0 * (1.0 - jj / _J_MAX)
+            w[0] = 1.0
+            w[_J_MAX] = 0.0
+            for c0 in range(0, idx.size, 4096):
+                sel = idx[c0 : c0 + 4096]
+                mp = (_J_MAX / r[sel])[:, None]
+                z = np.zeros((sel.size, jj.size))
+                for k in range(-d, d + 1):
+                    z += ((-1) ** k) * math.comb(2 * d, d + k) * _sx_rows(jj / mp + k, mp)
+                inv = ((z * z) @ w) / ((b0 + b1 * np.log(mf[sel])) ** 2 * _J_MAX)
+                out[sel] = 1.0 / inv
+        else:
+            f = 1.0 if modified else math.inf
+            jj = np.arange(_J_MAX + 1, dtype=np.float64)
+            w = 2.0 * (1.0 - jj / _J_MAX)
+            w[0] = 1.0
+            w[_J_MAX] = 0.0
+            norm = _sz0_sq(f, alpha, d) * _J_MAX
+            for c0 in range(0, idx.size, 4096):
+                sel = idx[c0 : c0 + 4096]
+                mp = _J_MAX / r[sel]
+                z = _sz(jj[None, :] / mp[:, None], f, alpha, d)
+                out[sel] = norm / ((z * z) @ w)
+    return out
+
+
 def _edf_table(kind: str, alpha: np.ndarray, m: np.ndarray, n_phase: int) -> np.ndarray:
+    """EDF (k, c) for the noise types ``alpha`` (k, c) at the averaging factors ``m`` (k,)."""
     out = np.empty(alpha.shape, dtype=np.float64)
-    cache: dict[tuple[int, int], float] = {}
-    for i, mm in enumerate(m.tolist()):
-        for j in range(alpha.shape[1]):
-            key = (int(alpha[i, j]), mm)
-            if key not in cache:
-                cache[key] = _edf_for(kind, key[0], mm, n_phase)
-            out[i, j] = cache[key]
+    a_int = alpha.astype(np.int64)
+    for a in np.unique(a_int).tolist():
+        rows = np.flatnonzero((a_int == a).any(axis=1))
+        vals = _edf_many(kind, int(a), m[rows], n_phase)
+        for jcol in range(alpha.shape[1]):
+            hit = a_int[rows, jcol] == a
+            out[rows[hit], jcol] = vals[hit]
     return out
 
 

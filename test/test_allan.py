@@ -539,3 +539,29 @@ def test_minimum_lengths() -> None:
             fn(kind)(y[:-1], 1.0)
     with pytest.raises(ValueError, match="unknown deviation kind"):
         allan.tau_grid(100, 1.0, "octave", kind="totdev")
+
+
+def test_vectorised_edf_equals_the_scalar_greenhall_edf() -> None:
+    """The EDF table for many taus (taus='all') evaluates Greenhall's closed forms and the
+    few-degrees-of-freedom BasicSum on arrays; it equals greenhall_edf at every m, every
+    kind and noise type, through all of its branches (J <= 100, r > d + 1, r <= d + 1, the
+    Taylor form of alpha = 1 for F' > 1e3)."""
+    from allan_ros.allan import _KIND_INFO, _edf_for, _edf_many
+
+    for kind, (d, _, _) in _KIND_INFO.items():
+        for n in (1000, 100_000):
+            m_max = (n - 1) // (2 if d == 2 and kind in ("adev", "oadev") else 3) - 1
+            ms = np.unique(np.concatenate([
+                np.arange(1, 60), np.round(np.geomspace(1, m_max, 200)).astype(int),
+                np.arange(m_max - 40, m_max + 1)]))
+            for alpha in range(-4, 3):
+                if alpha + 2 * d <= 1:
+                    continue
+                try:
+                    ref = np.array([_edf_for(kind, alpha, int(m), n) for m in ms])
+                except ValueError:  # no Greenhall table entry: both raise
+                    with pytest.raises(ValueError):
+                        _edf_many(kind, alpha, ms, n)
+                    continue
+                got = _edf_many(kind, alpha, ms, n)
+                np.testing.assert_allclose(got, ref, rtol=1e-13, atol=0)
