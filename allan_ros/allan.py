@@ -934,12 +934,13 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
         out[closed] = 1.0 / inv
     if np.any(few):
         idx = np.flatnonzero(few)
+        # BasicSum(J, J, S', F') weights (Greenhall eq. 10 with M = J)
+        jj = np.arange(_J_MAX + 1, dtype=np.float64)
+        w = 2.0 * (1.0 - jj / _J_MAX)
+        w[0] = 1.0
+        w[_J_MAX] = 0.0
         if alpha == 1 and not modified:  # F' = S' = J / r varies with m
             b0, b1 = _GR_TABLE3[d - 1]
-            jj = np.arange(_J_MAX + 1, dtype=np.float64)
-            w = 2.0 * (1.0 - jj / _J_MAX)
-            w[0] = 1.0
-            w[_J_MAX] = 0.0
             for c0 in range(0, idx.size, 4096):
                 sel = idx[c0 : c0 + 4096]
                 mp = (_J_MAX / r[sel])[:, None]
@@ -950,10 +951,6 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
                 out[sel] = 1.0 / inv
         else:
             f = 1.0 if modified else math.inf
-            jj = np.arange(_J_MAX + 1, dtype=np.float64)
-            w = 2.0 * (1.0 - jj / _J_MAX)
-            w[0] = 1.0
-            w[_J_MAX] = 0.0
             norm = _sz0_sq(f, alpha, d) * _J_MAX
             for c0 in range(0, idx.size, 4096):
                 sel = idx[c0 : c0 + 4096]

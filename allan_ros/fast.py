@@ -1125,6 +1125,16 @@ def _band_rows(xr: np.ndarray, ms: np.ndarray, big_k: int) -> tuple[np.ndarray, 
     return s_tot + s_last, b_tot + b_last
 
 
+def _keep_accurate(
+    s: np.ndarray, b: np.ndarray, idx: np.ndarray, s_new: np.ndarray, b_new: np.ndarray
+) -> None:
+    """Take the redone sums ``s_new`` (r, len(idx)) into ``s[:, idx]`` (and their bounds)
+    where they are accurate enough; elsewhere keep the earlier ones (the fallback decides)."""
+    better = b_new <= _TOL * s_new.astype(np.float64)
+    s[:, idx] = np.where(better, s_new, s[:, idx])
+    b[:, idx] = np.where(better, b_new, b[:, idx])
+
+
 def _fast_impl(
     x: np.ndarray, m: np.ndarray, *, fallback: bool = True, force: str | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -1174,14 +1184,8 @@ def _fast_impl(
                 for fine in _retry_groups(xr, sub, _BETA * int(sub[-1]), s_r, b_r,
                                           force == "fast", predict=False):
                     sub2 = sub[fine]
-                    s_f, b_f = _band_rows(xr, sub2, _BETA * int(sub2[-1]))
-                    better = b_f <= _TOL * s_f.astype(np.float64)
-                    s_r[:, fine] = np.where(better, s_f, s_r[:, fine])
-                    b_r[:, fine] = np.where(better, b_f, b_r[:, fine])
-                # keep whichever result is accurate enough (the coarse one where both are)
-                better = b_r <= _TOL * s_r.astype(np.float64)
-                s[:, retry] = np.where(better, s_r, s[:, retry])
-                b[:, retry] = np.where(better, b_r, b[:, retry])
+                    _keep_accurate(s_r, b_r, fine, *_band_rows(xr, sub2, _BETA * int(sub2[-1])))
+                _keep_accurate(s, b, retry, s_r, b_r)
             s_all[sl, g0:g1] = s.T.astype(np.float64)
             b_all[sl, g0:g1] = b.T
         if fallback:
