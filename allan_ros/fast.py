@@ -780,9 +780,12 @@ def _plan(n: int, ms: np.ndarray) -> list[tuple[np.ndarray, int]]:
     return bands
 
 
-def _block_geometry(n: int, big_k: int, m_hi: int) -> tuple[int, int, int, int, float]:
-    """(lz, nfull, nfft, nb, gamma) of a blocked band: block length, full blocks, FFT length,
-    blocks per batch, and the error factor of its summed correlations (see _block_band)."""
+def _block_geometry(
+    n: int, big_k: int, m_hi: int
+) -> tuple[int, int, int, int, int, float]:
+    """(lz, nfull, nfft, nb, nbatch, gamma) of a blocked band: block length, full blocks, FFT
+    length, blocks per batch, batches, and the error factor of its summed correlations (see
+    _block_band)."""
     lz = big_k + 2 * m_hi
     nfull = (n - 2 * m_hi - 1) // big_k  # the rest, 2 m_hi + 1 .. K + 2 m_hi samples
     nfft = sfft.next_fast_len(lz, real=True)
@@ -792,7 +795,7 @@ def _block_geometry(n: int, big_k: int, m_hi: int) -> tuple[int, int, int, int, 
     gamma = _C_FFT * _U * math.sqrt(math.log2(nfft)) + _U * (
         math.ceil(math.log2(nb)) + 2 * levels + 3
     )
-    return lz, nfull, nfft, nb, gamma
+    return lz, nfull, nfft, nb, nbatch, gamma
 
 
 def _block_energy(xr: np.ndarray, big_k: int) -> np.ndarray:
@@ -860,7 +863,7 @@ def _retry_groups(
         k_g = _BETA * top
         fits = band[left] * _RHO > top
         if predict:
-            _, _, _, _, gamma = _block_geometry(n, k_g, top)
+            gamma = _block_geometry(n, k_g, top)[-1]
             share = 2.0 * top / (k_g + 2.0 * top)
             g_cs = _U * (_cumsum_depth(2 * top) + 2)
             pred_num = (
@@ -973,8 +976,7 @@ def _block_band(xr: np.ndarray, ms: np.ndarray,
     r, n = xr.shape
     k = ms.size
     m_hi = int(ms[-1])
-    lz, nfull, nfft, nb, gamma = _block_geometry(n, big_k, m_hi)
-    nbatch = -(-nfull // nb)
+    lz, nfull, nfft, nb, nbatch, gamma = _block_geometry(n, big_k, m_hi)
     workers = _workers()
     zbuf = np.empty((nb, lz))
     tmp = np.empty((nb, lz))

@@ -79,6 +79,22 @@ def check_all_m(x: np.ndarray, ms: np.ndarray | None = None) -> tuple[np.ndarray
     return s, ref
 
 
+@pytest.fixture
+def band_calls(monkeypatch: pytest.MonkeyPatch) -> list:
+    """Every band the engine computes, as (m_lo, m_hi, K) in call order (K = 0: whole)."""
+    from allan_ros import fast
+
+    calls: list[tuple[int, int, int]] = []
+    real = fast._band_rows
+
+    def spy(xr, ms, big_k):
+        calls.append((int(ms[0]), int(ms[-1]), big_k))
+        return real(xr, ms, big_k)
+
+    monkeypatch.setattr(fast, "_band_rows", spy)
+    return calls
+
+
 @pytest.mark.parametrize(
     "kind,n,seed",
     [
@@ -334,19 +350,10 @@ def test_plan_is_one_blocked_band_then_the_whole_record() -> None:
         assert len(bands) == 2
 
 
-def test_folded_band_retried_in_blocks_where_whole_bound_fails(monkeypatch) -> None:
+def test_folded_band_retried_in_blocks_where_whole_bound_fails(band_calls: list) -> None:
     """Random walk: short m of the folded band fail the whole-record bound and are redone in
     blocks (not directly); the result still equals the direct sum at every m."""
-    from allan_ros import fast
-
-    calls = []
-    real = fast._band_rows
-
-    def spy(xr, ms, big_k):
-        calls.append((int(ms[0]), int(ms[-1]), big_k))
-        return real(xr, ms, big_k)
-
-    monkeypatch.setattr(fast, "_band_rows", spy)
+    calls = band_calls
     n = 30_000
     x = make("random_walk", n, 1, 5)[:, 0]
     s, _ = check_all_m(x)
@@ -356,24 +363,15 @@ def test_folded_band_retried_in_blocks_where_whole_bound_fails(monkeypatch) -> N
     assert all(hi <= n // 24 for _, hi in retried)
 
 
-def test_folded_band_few_failing_m_go_direct(monkeypatch) -> None:
+def test_folded_band_few_failing_m_go_direct(band_calls: list) -> None:
     """When only a few m of the folded band fail the whole-record bound, the direct sum is
     cheaper than a blocked band: no retry in blocks, the fallback takes them."""
-    from allan_ros import fast
-
-    calls = []
-    real = fast._band_rows
-
-    def spy(xr, ms, big_k):
-        calls.append((int(ms[0]), big_k))
-        return real(xr, ms, big_k)
-
-    monkeypatch.setattr(fast, "_band_rows", spy)
+    calls = band_calls
     n = 30_000
     x = make("random_walk", n, 1, 5)
     ms = np.concatenate([[300, 301], np.arange(1300, 15_000, 7)])
     s, _, _, direct, _ = _fast_impl(x, ms)
-    assert calls == [(300, 0)]  # one whole-record band, nothing redone in blocks
+    assert [(lo, big_k) for lo, _, big_k in calls] == [(300, 0)]  # nothing redone in blocks
     assert direct[:2].all()
     ref = direct_reference(x, ms)
     assert np.all(np.abs(s - ref) <= REL * ref)
@@ -427,21 +425,14 @@ def test_per_m_head_bound_is_valid_and_tighter() -> None:
         assert abs(Fraction(h[0, i]) - exact) <= Fraction(b[0, i])
 
 
-def test_retry_after_the_whole_record_form(monkeypatch) -> None:
+def test_retry_after_the_whole_record_form(band_calls: list) -> None:
     """Gyro-like angle (white + rate random walk + bias, as in bench/) and rate random walk:
     the whole-record form serves the long m; the m whose bound fails are redone in one
     data-sized blocked band (and, where that fails too, in bands of ratio 16); the raw
     result is within its bound at every m and the final one equals the direct sums."""
     from allan_ros import fast
 
-    calls = []
-    real = fast._band_rows
-
-    def spy(xr, ms, big_k):
-        calls.append((int(ms[0]), int(ms[-1]), big_k))
-        return real(xr, ms, big_k)
-
-    monkeypatch.setattr(fast, "_band_rows", spy)
+    calls = band_calls
     rng = np.random.default_rng(103)
     n = 200_000
     rate = 0.08 * rng.standard_normal(n) + np.cumsum(rng.standard_normal(n)) * 1e-4 + 1.0
