@@ -267,6 +267,18 @@ def _check_result(kind: str, value: Any) -> None:
             assert isinstance(meta["lost"], list)
 
 
+def _read_fuzzed(raw: bytes) -> tuple[str, object]:
+    """Write ``raw`` as an .mcap, read it and list its topics under a time limit; the read
+    must end in a result or a clear error (_check_result). Returns the read's outcome."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "r.mcap"
+        path.write_bytes(raw)
+        kind, value = guarded(read_bag, path, seconds=10)
+        _check_result(kind, value)
+        guarded(list_imu_topics, path, seconds=10)
+    return kind, value
+
+
 @settings(max_examples=120, deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(blob=st.binary(max_size=3000), where=st.sampled_from(["file", "file+magic", "chunk",
@@ -288,17 +300,12 @@ def test_fuzz_random_bytes_never_crash(blob: bytes, where: str) -> None:
         good = imu_payload(1, 2, "f", np.arange(6.0), False)
         recs = rec_message(good, 10) + rec_message(blob, 11) + rec_message(blob[:40], 12)
         raw = mcap_file(rec_schema(), rec_channel(), rec_chunk(recs, compression="zstd"))
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "r.mcap"
-        path.write_bytes(raw)
-        kind, value = guarded(read_bag, path, seconds=10)
-        _check_result(kind, value)
-        guarded(list_imu_topics, path, seconds=10)
-        if where == "message":
-            assert kind == "ok"
-            s, meta = only(value)
-            assert len(s) + meta["n_lost_messages"] == 3      # each message read or counted
-            assert s.gyro[0].tolist() == [0.0, 1.0, 2.0]
+    kind, value = _read_fuzzed(raw)
+    if where == "message":
+        assert kind == "ok"
+        s, meta = only(value)
+        assert len(s) + meta["n_lost_messages"] == 3      # each message read or counted
+        assert s.gyro[0].tolist() == [0.0, 1.0, 2.0]
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -312,12 +319,7 @@ def test_fuzz_well_framed_records_with_random_bodies(records: list, in_chunk: bo
     body = b"".join(rec(op, b) for op, b in records) + rec_message(good, 99)
     raw = mcap_file(rec_schema(), rec_channel(),
                     rec_chunk(body, crc=0) if in_chunk else body)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "r.mcap"
-        path.write_bytes(raw)
-        kind, value = guarded(read_bag, path, seconds=10)
-        _check_result(kind, value)
-        guarded(list_imu_topics, path, seconds=10)
+    _read_fuzzed(raw)
 
 
 # =============================================================================================
