@@ -903,13 +903,7 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
     big_m = 1.0 + np.floor(s_arr * (n_phase - el) / mf)
     j = np.minimum(big_m, (d + 1) * s_arr)
     r = big_m / s_arr
-    out = np.empty(m.size)
-    small = j <= _J_MAX
-    closed = ~small & (r > d + 1)
-    few = ~small & ~closed
-    # m = 1 of a modified kind is the unmodified variance: J <= 100 there, the scalar branch
-    if alpha == 2 and not modified:
-        small[:] = False  # alpha = 2 unmodified is closed form at every m
+    if alpha == 2 and not modified:  # closed form at every m
         kk = np.ceil(r)
         c0 = math.comb(2 * d, d)
         acc = np.ones_like(r)
@@ -917,6 +911,11 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
             acc += np.where(kk - 1 >= k, 2.0 * (1.0 - k / r) * (math.comb(2 * d, d - k) / c0) ** 2,
                             0.0)
         return big_m / acc
+    out = np.empty(m.size)
+    small = j <= _J_MAX
+    closed = ~small & (r > d + 1)
+    few = ~small & ~closed
+    # m = 1 of a modified kind is the unmodified variance: J <= 100 there, the scalar branch
     for i in np.flatnonzero(small).tolist():
         out[i] = _edf_for(kind, alpha, int(m[i]), n_phase)
     if np.any(closed):
