@@ -27,8 +27,10 @@ kind         variance                                                           
 Confidence intervals are chi-square intervals (SP1065 eq. 45) with the equivalent degrees of
 freedom of Greenhall & Riley (2003), "Uncertainty of stability variances based on finite
 differences", 35th PTTI meeting (:func:`greenhall_edf`); the power-law noise type per tau is
-identified with the lag-1 autocorrelation method of Riley & Greenhall (2004), "Power law noise
-identification using the lag 1 autocorrelation", 18th EFTF, or given by the caller.
+given by the caller or chosen by :mod:`allan_ros.noise_ident` (one rule for every entry point,
+after the lag-1 autocorrelation method of Riley & Greenhall (2004), "Power law noise
+identification using the lag 1 autocorrelation", 18th EFTF; :func:`noise_id` keeps the
+decimated Stable32 form of that method for reference).
 
 The computation loops over ``m`` in Python and is vectorised over the samples (in blocks, so the
 working memory stays O(N c) whatever the number of averaging factors).
@@ -42,6 +44,8 @@ from typing import Any, Union
 
 import numpy as np
 from scipy import stats
+
+from allan_ros import noise_ident
 
 __all__ = [
     "KINDS",
@@ -79,7 +83,6 @@ TauSpec = Union[str, int, float, "np.ndarray", list, tuple]
 _BLOCK = 1 << 16          # samples per block in the vectorised loops
 _NOISE_ID_MIN = 30        # Riley & Greenhall: at least ~30 decimated points for the lag-1 ACF
 _NOISE_ID_MAX = 1 << 20   # at most this many decimated points enter the noise identification
-_DEFAULT_ALPHA = 0        # white rate noise (white FM): what an IMU shows at short tau
 
 
 # --------------------------------------------------------------------------------------------
@@ -112,6 +115,9 @@ class AllanResult:
     n_samples : int or None
         Rate samples the curve comes from (phase points - 1); for curves pooled over several
         windows, all samples of all windows. Used by the fit's record-length advice.
+    alpha : ndarray of int64, same shape as ``dev``, or None
+        The power-law noise type whose EDF the interval uses, per tau (and column): the
+        caller's ``noise_type``, or the one chosen by :mod:`allan_ros.noise_ident`.
     """
 
     kind: str
@@ -125,6 +131,7 @@ class AllanResult:
     hi: np.ndarray
     confidence: float
     n_samples: int | None = None
+    alpha: np.ndarray | None = None
 
     @property
     def var(self) -> np.ndarray:
@@ -615,30 +622,6 @@ def _alpha_range(d: int) -> tuple[int, int]:
     return max(2 - 2 * d, -4), 2
 
 
-def _identify(kind: str, x: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """alpha (k, c) for every m and column; unidentifiable taus carry the previous type."""
-    d = _KIND_INFO[kind][0]
-    dmax = 3 if d == 3 else 2
-    lo, hi = _alpha_range(d)
-    lo = max(lo, -2) if d == 2 else lo
-    out = np.empty((m.size, x.shape[1]), dtype=np.int64)
-    for j in range(x.shape[1]):
-        col = np.ascontiguousarray(x[:, j])
-        prev: int | None = None
-        ids: list[int | None] = []
-        for mm in m.tolist():
-            a = noise_id(col, mm, dmax=dmax)
-            if a is None:
-                a = prev
-            else:
-                prev = a
-            ids.append(a)
-        first = next((a for a in ids if a is not None), _DEFAULT_ALPHA)
-        vals = [first if a is None else a for a in ids]
-        out[:, j] = np.clip(vals, lo, hi)
-    return out
-
-
 def _alpha_array(noise_type: Any, k: int, c: int, d: int) -> np.ndarray:
     lo, hi = _alpha_range(d)
     a = np.asarray(noise_type)
@@ -1019,17 +1002,21 @@ def _deviation(kind: str, data: Any, fs: float, taus: TauSpec, data_type: str,
     x = _phase_from(arr, fs, data_type)
     var, cnt = _variances(kind, x, m, fs)
     d = _KIND_INFO[kind][0]
+    n_phase = int(x.shape[0])
     if noise_type is None:
-        alpha = _identify(kind, x, m)
+        m_id, index = noise_ident.ident_points(m)
+        alpha, edf = noise_ident.identify(
+            lambda a, mm: _edf_many(kind, int(a), np.asarray(mm), n_phase),
+            noise_ident.ident_sums(x, m_id), cnt, m, index)
     else:
         alpha = _alpha_array(noise_type, m.size, x.shape[1], d)
-    edf = _edf_table(kind, alpha, m, x.shape[0])
+        edf = _edf_table(kind, alpha, m, n_phase)
     dev = np.sqrt(np.maximum(var, 0.0))
     lo, hi = confidence_bounds(dev, edf, conf)
     if one_d:
-        dev, edf, lo, hi = dev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0]
+        dev, edf, lo, hi, alpha = dev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0], alpha[:, 0]
     return AllanResult(kind=kind, fs=fs, m=m, tau=m / fs, dev=dev, n=cnt, edf=edf, lo=lo,
-                       hi=hi, confidence=conf, n_samples=int(x.shape[0]) - 1)
+                       hi=hi, confidence=conf, n_samples=n_phase - 1, alpha=alpha)
 
 
 
@@ -1059,11 +1046,10 @@ def adev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str
         Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
         1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
         -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
-        decimated points take the type of the nearest shorter identified tau (white rate noise
-        if none).  With few decimated points (below ~100) the identification is itself
-        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
-        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
+        autocorrelations of the overlapping second differences; where the type is uncertain
+        the widest plausible band, never a type carried over from another tau); the type used
+        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
         taus; an array has shape (k,) or (k, c).
     confidence : float
         Two-sided confidence level of ``[lo, hi]``, default 0.683.
@@ -1110,11 +1096,10 @@ def oadev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: st
         Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
         1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
         -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
-        decimated points take the type of the nearest shorter identified tau (white rate noise
-        if none).  With few decimated points (below ~100) the identification is itself
-        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
-        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
+        autocorrelations of the overlapping second differences; where the type is uncertain
+        the widest plausible band, never a type carried over from another tau); the type used
+        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
         taus; an array has shape (k,) or (k, c).
     confidence : float
         Two-sided confidence level of ``[lo, hi]``, default 0.683.
@@ -1160,11 +1145,10 @@ def mdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str
         Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
         1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
         -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
-        decimated points take the type of the nearest shorter identified tau (white rate noise
-        if none).  With few decimated points (below ~100) the identification is itself
-        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
-        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
+        autocorrelations of the overlapping second differences; where the type is uncertain
+        the widest plausible band, never a type carried over from another tau); the type used
+        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
         taus; an array has shape (k,) or (k, c).
     confidence : float
         Two-sided confidence level of ``[lo, hi]``, default 0.683.
@@ -1210,11 +1194,10 @@ def hdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str
         Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
         1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
         -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
-        decimated points take the type of the nearest shorter identified tau (white rate noise
-        if none).  With few decimated points (below ~100) the identification is itself
-        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
-        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
+        autocorrelations of the overlapping second differences; where the type is uncertain
+        the widest plausible band, never a type carried over from another tau); the type used
+        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
         taus; an array has shape (k,) or (k, c).
     confidence : float
         Two-sided confidence level of ``[lo, hi]``, default 0.683.
@@ -1260,11 +1243,10 @@ def ohdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: st
         Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
         1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
         -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
-        decimated points take the type of the nearest shorter identified tau (white rate noise
-        if none).  With few decimated points (below ~100) the identification is itself
-        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
-        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
+        autocorrelations of the overlapping second differences; where the type is uncertain
+        the widest plausible band, never a type carried over from another tau); the type used
+        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
         taus; an array has shape (k,) or (k, c).
     confidence : float
         Two-sided confidence level of ``[lo, hi]``, default 0.683.
@@ -1310,11 +1292,10 @@ def tdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str
         Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
         1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
         -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column with the lag-1 autocorrelation (:func:`noise_id`); taus with fewer than 30
-        decimated points take the type of the nearest shorter identified tau (white rate noise
-        if none).  With few decimated points (below ~100) the identification is itself
-        uncertain (white FM is taken for flicker PM in ~15 % of 50-point records, as in
-        Stable32), so pass ``noise_type`` when the noise is known.  An int applies to all
+        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
+        autocorrelations of the overlapping second differences; where the type is uncertain
+        the widest plausible band, never a type carried over from another tau); the type used
+        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
         taus; an array has shape (k,) or (k, c).
     confidence : float
         Two-sided confidence level of ``[lo, hi]``, default 0.683.
@@ -1341,27 +1322,9 @@ def tdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str
 # --------------------------------------------------------------------------------------------
 # streaming entry point
 # --------------------------------------------------------------------------------------------
-def _slope_alpha(tau: np.ndarray, var: np.ndarray) -> np.ndarray:
-    """alpha from the local log-log slope mu of AVAR: alpha = -mu - 1, rounded, clipped -2..2."""
-    k, c = var.shape
-    out = np.full((k, c), _DEFAULT_ALPHA, dtype=np.int64)
-    if k < 2:
-        return out
-    lt = np.log(tau)
-    for j in range(c):
-        v = var[:, j]
-        ok = v > 0
-        if ok.sum() < 2:
-            continue
-        lv = np.log(v[ok])
-        mu = np.gradient(lv, lt[ok])
-        a = np.clip(np.round(-mu - 1.0), -2, 2).astype(np.int64)
-        out[ok, j] = a
-    return out
-
-
 def oadev_from_sums(fs: float, m: Any, sumsq: Any, count: Any, *, n_samples: int,
-                    alpha: Any = None, confidence: float = 0.683) -> AllanResult:
+                    ident: noise_ident.IdentSums | None = None, alpha: Any = None,
+                    confidence: float = 0.683) -> AllanResult:
     """Overlapping Allan deviation from (pooled) sums of squared second differences.
 
     AVAR(tau) = sumsq / (2 tau^2 count), tau = m / fs; the EDF is Greenhall's (d = 2, F = m,
@@ -1382,12 +1345,15 @@ def oadev_from_sums(fs: float, m: Any, sumsq: Any, count: Any, *, n_samples: int
     n_samples : int
         Number of rate samples behind the sums (pooled windows: the total accepted samples);
         Greenhall's N is taken as ``n_samples + 1`` (the phase points of one record).
+    ident : IdentSums, optional
+        The noise-identification statistics pooled over the same windows
+        (:func:`allan_ros.noise_ident.ident_sums`, :func:`allan_ros.streaming.pooled_oavar`,
+        the live accumulator); the noise type per tau is chosen from them by
+        :func:`allan_ros.noise_ident.identify`, the rule every path uses. Its factors may be a
+        thinned subset of ``m`` (each ``m`` uses the nearest in log tau).
     alpha : None, int or array_like
-        Noise exponent for the EDF.  None: from the local log-log slope mu of the AVAR curve
-        (central differences, one-sided at the ends), ``alpha = round(-mu - 1)`` clipped to the
-        integers -2..2 (SP 1065 Table 5: mu = -alpha - 1; a slope of -2 maps to alpha = 1,
-        white and flicker angle noise are not separable by the slope); a single point gets
-        alpha = 0.  An int or an array of shape (k,) / (k, c) is used as given.
+        Noise exponent for the EDF, used as given (an int or shape (k,) / (k, c)) instead of
+        the identification. One of ``ident`` and ``alpha`` is required.
     confidence : float
         Two-sided confidence level, default 0.683.
 
@@ -1421,17 +1387,23 @@ def oadev_from_sums(fs: float, m: Any, sumsq: Any, count: Any, *, n_samples: int
                          f"{int(mi.max())} (need n_samples >= 2m)")
     tau = mi / fs
     var = s2 / (2.0 * tau[:, None] ** 2 * cnt[:, None])
-    if alpha is None:
-        al = _slope_alpha(tau, var)
-    else:
+    if alpha is not None:
         al = _alpha_array(alpha, mi.size, s2.shape[1], 2)
-    edf = _edf_table("oadev", al, mi, n_phase)
+        edf = _edf_table("oadev", al, mi, n_phase)
+    elif ident is None:
+        raise ValueError("oadev_from_sums needs the identification sums (ident=) or a noise "
+                         "type (alpha=)")
+    else:
+        if ident.pm.shape[1] != s2.shape[1]:
+            raise ValueError(f"ident has {ident.pm.shape[1]} columns, sumsq {s2.shape[1]}")
+        al, edf = noise_ident.identify(
+            lambda a, mm: _edf_many("oadev", int(a), np.asarray(mm), n_phase), ident, cnt, mi)
     dev = np.sqrt(var)
     lo, hi = confidence_bounds(dev, edf, conf)
     if one_d:
-        dev, edf, lo, hi = dev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0]
+        dev, edf, lo, hi, al = dev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0], al[:, 0]
     return AllanResult(kind="oadev", fs=fs, m=mi, tau=tau, dev=dev, n=cnt, edf=edf, lo=lo,
-                       hi=hi, confidence=conf, n_samples=int(n_samples))
+                       hi=hi, confidence=conf, n_samples=int(n_samples), alpha=al)
 
 
 # --------------------------------------------------------------------------------------------

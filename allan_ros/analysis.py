@@ -3,8 +3,9 @@
 Data flow::
 
     ImuSamples --static_segments--> static, gap-free windows
-               --pooled_oavar-----> overlapping Allan sums per tau, pooled over the windows
-               --oadev_from_sums--> AllanResult (dev, EDF, confidence bounds) per sensor
+               --pooled_oavar-----> overlapping Allan sums and noise-identification sums per
+                                    tau, pooled over the windows (PooledSums)
+               --oadev_from_sums--> AllanResult (dev, noise type, EDF, bounds) per sensor
                --fit_result-------> IEEE 952 terms per axis (noise_model)
                --build_report-----> report dict, schema 1 (report.py writes it)
 
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from allan_ros import __version__
-from allan_ros.allan import AllanResult, oadev_from_sums, tau_grid
+from allan_ros.allan import AllanResult, tau_grid
 from allan_ros.noise_model import axis_fit_to_dict, discrete_time, fit_result, kalibr_block
 from allan_ros.report import SCHEMA_VERSION
 from allan_ros.samples import ImuSamples
@@ -106,10 +107,7 @@ def allan_results(samples: ImuSamples, config: AnalysisConfig,
         if progress:
             progress(f"Allan sums: {sensor}")
         rate = getattr(samples, sensor)
-        sumsq, count, n_samples = pooled_oavar(rate, fs, m, segments)
-        keep = count > 0
-        results[sensor] = oadev_from_sums(fs, m[keep], sumsq[keep], count[keep],
-                                          n_samples=int(n_samples), confidence=config.confidence)
+        results[sensor] = pooled_oavar(rate, fs, m, segments).result(fs, m, config.confidence)
     windows = {
         "count": int(lengths.size),
         "samples_used": n_used,

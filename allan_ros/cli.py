@@ -533,14 +533,9 @@ def _analyse_generic(data: Any, opts: Options, display: str) -> dict[str, Any]:
     values = data.data
     col = values[:, 0] if values.shape[1] == 1 else values
     try:
-        if len(segments) == 1 and segments[0] == (0, len(data)):
-            res = allan.oadev(col, fs, taus=opts.taus, confidence=opts.confidence)
-        else:
-            m = allan.tau_grid(int(lengths.max()), fs, opts.taus, kind="oadev")
-            sumsq, count, n_used = pooled_oavar(col, fs, m, segments)
-            keep = count > 0
-            res = allan.oadev_from_sums(fs, m[keep], sumsq[keep], count[keep],
-                                        n_samples=int(n_used), confidence=opts.confidence)
+        # one route for one window or many: the pooled sums and the one band rule
+        m = allan.tau_grid(int(lengths.max()), fs, opts.taus, kind="oadev")
+        res = pooled_oavar(col, fs, m, segments).result(fs, m, opts.confidence)
         windows = {"count": len(segments), "samples_used": int(lengths.sum()),
                    "static_time_s": float(lengths.sum()) / fs,
                    "longest_s": float(lengths.max()) / fs, "samples_total": len(data)}

@@ -39,12 +39,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from allan_ros import allan
+from allan_ros import allan, noise_ident
 from allan_ros.allan import AllanResult
+from allan_ros.noise_ident import IdentSums
 from allan_ros.samples import ImuSamples
 from allan_ros.segments import (
     DetectorConfig,
@@ -57,6 +58,7 @@ from allan_ros.segments import (
 __all__ = [
     "AllanAccumulator",
     "AnalyzerStatus",
+    "PooledSums",
     "RateChangeEvent",
     "StopEvent",
     "StreamCounters",
@@ -116,19 +118,21 @@ def m_grid(fs: float, tau_max_s: float, points_per_decade: int = 10) -> np.ndarr
 
 
 def _capacity(m_max: int) -> tuple[int, int]:
-    keep = 2 * int(m_max)
+    # 3 m_max angle points: the Allan terms need 2 m back, the lag-m identification pairs 3 m
+    keep = 3 * int(m_max)
     return keep, keep + max(keep // 4, 4096)
 
 
 def accumulator_bytes(fs: float, tau_max_s: float, columns: int) -> int:
     """Upper bound [bytes] of the angle buffer of an :class:`AllanAccumulator` whose largest
     averaging factor is at most ``m_max = floor(tau_max_s * fs)``:
-    ``8 * columns * (2 m_max + max(m_max // 2, 4096))``.
+    ``8 * columns * (3 m_max + max(3 m_max // 4, 4096))``.
 
     For 6 axes (gyro + accel) at 952 Hz and the default ``tau_max_s = 1000`` the bound is
-    8 * 6 * 2 380 000 = 114.2 MB (1.25 x the 2 m_max strictly needed: slack that makes the
-    compaction cost O(1) per sample), reached by the default grid (:func:`m_grid` ends at
-    ``m_max``). The per-tau sums add O(k c) bytes.
+    8 * 6 * 3 570 000 = 171.4 MB (1.25 x the 3 m_max strictly needed: 2 m for the Allan terms,
+    3 m for the lag-m noise-identification pairs; the slack makes the compaction cost O(1) per
+    sample), reached by the default grid (:func:`m_grid` ends at ``m_max``). The per-tau sums
+    add O(k c) bytes.
     """
     m_max = max(1, int(math.floor(_check_fs(fs) * tau_max_s + 1e-9)))
     return 8 * int(columns) * _capacity(m_max)[1]
@@ -152,9 +156,13 @@ class AllanAccumulator:
 
     Notes
     -----
+    Besides the Allan sums it accumulates the noise-identification sums
+    (:class:`allan_ros.noise_ident.IdentSums`: lag-m and lag-m/2 products of the same second
+    differences, over the same pairs as :func:`allan_ros.noise_ident.ident_sums` of a window).
+
     Memory is bounded by the largest averaging factor, not by the run length: one float64 angle
-    buffer of ``2 m_max + max(m_max // 2, 4096)`` rows x ``columns`` (see
-    :func:`accumulator_bytes`; 57.1 MB for 3 axes, ``m_max = 952 000``, i.e. tau_max = 1000 s at
+    buffer of ``3 m_max + max(3 m_max // 4, 4096)`` rows x ``columns`` (see
+    :func:`accumulator_bytes`; 85.7 MB for 3 axes, ``m_max = 952 000``, i.e. tau_max = 1000 s at
     952 Hz), plus O(k c) sums. Work per sample is O(k c): a batch of up to 256 samples is one
     vectorised gather over all (m, sample) pairs, a longer one a vectorised slice per m.
     """
@@ -173,6 +181,8 @@ class AllanAccumulator:
         self._sum = np.zeros((k, self.columns))
         self._comp = np.zeros((k, self.columns))
         self._count = np.zeros(k, dtype=np.int64)
+        self._half = self.m // 2
+        self._id = IdentSums.zeros(self.m, self.columns)
         self.n_samples = 0
         self.windows = 0
         self._pos = 0        # next free row of the buffer
@@ -184,7 +194,7 @@ class AllanAccumulator:
     def nbytes(self) -> int:
         """Bytes held by the accumulator's arrays (constant after construction)."""
         return int(self._buf.nbytes + self._sum.nbytes + self._comp.nbytes
-                   + self._count.nbytes)
+                   + self._count.nbytes + 4 * self._id.pm.nbytes + 2 * self._id.km.nbytes)
 
     @property
     def window_open(self) -> bool:
@@ -200,11 +210,16 @@ class AllanAccumulator:
         """Copies of the pooled ``(sumsq (k, c), count (k,), n_samples)``."""
         return self._sum + self._comp, self._count.copy(), self.n_samples
 
+    def ident(self) -> IdentSums:
+        """A copy of the pooled noise-identification sums (all ``m``)."""
+        return self._id + IdentSums.zeros(self.m, self.columns)
+
     def reset(self) -> None:
         """Drop all sums and the open window."""
         self._sum[:] = 0.0
         self._comp[:] = 0.0
         self._count[:] = 0
+        self._id = IdentSums.zeros(self.m, self.columns)
         self.n_samples = 0
         self.windows = 0
         self._pos = 0
@@ -285,6 +300,18 @@ class AllanAccumulator:
                 d *= valid[:, :, None]
                 np.einsum("kbc,kbc->kc", d, d, out=part)
                 cnt[:] = valid.sum(axis=1)
+                jw = (p0 + i)[None, :]
+                for lag, p, q, c in self._id_targets(kk):
+                    ok = (lag[:, None] >= 1) & (jw >= self._two_m[:kk, None] + lag[:, None])
+                    i0 = np.maximum(idx[None, :] - lag[:, None], 0)
+                    dl = (buf[i0] - 2.0 * buf[np.maximum(i0 - m[:, None], 0)]
+                          + buf[np.maximum(i0 - 2 * m[:, None], 0)])
+                    dl *= ok[:, :, None]
+                    dd = d * ok[:, :, None]
+                    p += np.einsum("kbc,kbc->kc", dd, dl)
+                    q += 0.5 * (np.einsum("kbc,kbc->kc", dd, dd)
+                                + np.einsum("kbc,kbc->kc", dl, dl))
+                    c += ok.sum(axis=1)
             else:
                 for j, mj in enumerate(m.tolist()):
                     start = max(0, 2 * mj - p0)
@@ -293,6 +320,20 @@ class AllanAccumulator:
                     d = buf[s0:s1] - 2.0 * buf[s0 - mj:s1 - mj] + buf[s0 - 2 * mj:s1 - 2 * mj]
                     part[j] = np.einsum("ij,ij->j", d, d)
                     cnt[j] = b - start
+                    for lag, p, q, c in self._id_targets(kk):
+                        lj = int(lag[j])
+                        first = max(0, 2 * mj + lj - p0)
+                        if lj < 1 or first >= b:
+                            continue
+                        a0 = pos + first - lj
+                        a1 = s1 - lj
+                        cur = d[first - start:]
+                        prev = (buf[a0:a1] - 2.0 * buf[a0 - mj:a1 - mj]
+                                + buf[a0 - 2 * mj:a1 - 2 * mj])
+                        p[j] += np.einsum("ij,ij->j", cur, prev)
+                        q[j] += 0.5 * (np.einsum("ij,ij->j", cur, cur)
+                                       + np.einsum("ij,ij->j", prev, prev))
+                        c[j] += b - first
             # Neumaier-compensated accumulation of the pooled sums
             s = self._sum[:kk]
             t = s + part
@@ -302,6 +343,13 @@ class AllanAccumulator:
             self._count[:kk] += cnt
         self._pos = pos + b
         self._wlen = p0 + b
+
+    def _id_targets(self, kk: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                  np.ndarray]]:
+        """(lags, products, squares, counts) views of the first kk rows, lag m and lag m//2."""
+        ids = self._id
+        return [(self.m[:kk], ids.pm[:kk], ids.qm[:kk], ids.km[:kk]),
+                (self._half[:kk], ids.ph[:kk], ids.qh[:kk], ids.kh[:kk])]
 
     # ---------------------------------------------------------------- result
     def result(self, confidence: float = 0.683, *, alpha: Any = None) -> AllanResult:
@@ -320,8 +368,10 @@ class AllanAccumulator:
         sumsq = (self._sum + self._comp)[keep]
         if self.columns == 1:
             sumsq = sumsq[:, 0]
+        m_id = noise_ident.ident_points(self.m)[0]
+        ident = self._id.select(np.searchsorted(self.m, m_id))
         return allan.oadev_from_sums(self.fs, self.m[keep], sumsq, self._count[keep],
-                                     n_samples=self.n_samples, alpha=alpha,
+                                     n_samples=self.n_samples, ident=ident, alpha=alpha,
                                      confidence=confidence)
 
 
@@ -339,9 +389,25 @@ def _window_phase(y: np.ndarray, fs: float) -> np.ndarray:
 SumsFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
+class PooledSums(NamedTuple):
+    """What the pooling of windows yields (offline and live alike)."""
+
+    sumsq: np.ndarray       #: (k,) or (k, c) pooled sums of squared second differences
+    counts: np.ndarray      #: (k,) pooled number of terms
+    n_samples: int          #: samples in the windows
+    ident: IdentSums        #: pooled noise-identification sums (at ``ident_points(m)``)
+
+    def result(self, fs: float, m: np.ndarray, confidence: float = 0.683) -> AllanResult:
+        """The pooled curve for the factors with at least one term, bands by the one rule."""
+        keep = self.counts > 0
+        return allan.oadev_from_sums(fs, np.asarray(m)[keep], self.sumsq[keep],
+                                     self.counts[keep], n_samples=int(self.n_samples),
+                                     ident=self.ident, confidence=confidence)
+
+
 def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
                  segments: Sequence[tuple[int, int]], *,
-                 sums: SumsFn | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+                 sums: SumsFn | None = None) -> PooledSums:
     """Pooled overlapping Allan sums of ``rate`` over windows (the offline half of the rule).
 
     Parameters
@@ -362,12 +428,12 @@ def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
 
     Returns
     -------
-    sumsq : ndarray, shape (k,) or (k, c)
-        Pooled sums of squared second differences of the angle (module docstring).
-    count : ndarray of int64, shape (k,)
-        Pooled number of terms (0 where no window is longer than ``2m - 1`` samples).
-    n_samples : int
-        Total samples in the windows (the ``n_samples`` of ``oadev_from_sums``).
+    PooledSums
+        ``sumsq`` (k,) or (k, c): pooled sums of squared second differences of the angle
+        (module docstring); ``counts`` (k,): pooled number of terms (0 where no window is
+        longer than ``2m - 1`` samples); ``n_samples``: total samples in the windows (the
+        ``n_samples`` of ``oadev_from_sums``); ``ident``: the pooled noise-identification
+        sums at :func:`allan_ros.noise_ident.ident_points` of ``m``.
     """
     fs = _check_fs(fs)
     arr = np.asarray(rate, dtype=np.float64)
@@ -382,6 +448,8 @@ def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
     fn = allan.oavar_sums_auto if sums is None else sums
     total = np.zeros((mi.size, a2.shape[1]))
     count = np.zeros(mi.size, dtype=np.int64)
+    m_id = noise_ident.ident_points(mi)[0]
+    ident = IdentSums.zeros(m_id, a2.shape[1])
     n_samples = 0
     n = a2.shape[0]
     for start, stop in segments:
@@ -398,10 +466,12 @@ def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
         ok = (length + 1 - 2 * mi) >= 1
         if not np.any(ok):
             continue
-        s, c = fn(_window_phase(y, fs), mi[ok])
+        x = _window_phase(y, fs)
+        s, c = fn(x, mi[ok])
         total[ok] += np.asarray(s).reshape(int(ok.sum()), a2.shape[1])
         count[ok] += np.asarray(c, dtype=np.int64)
-    return (total[:, 0] if one_d else total), count, n_samples
+        ident = ident + noise_ident.ident_sums(x, m_id)
+    return PooledSums(total[:, 0] if one_d else total, count, n_samples, ident)
 
 
 # ==============================================================================================

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from allan_ros import allan
+from allan_ros import allan, noise_ident
 from allan_ros.allan import AllanResult
 
 at = pytest.importorskip("allantools")
@@ -117,9 +117,9 @@ def test_white_rate_noise_density() -> None:
     r68 = allan.oadev(y, fs, taus="octave", noise_type=0)
     inside = (r68.lo <= expect) & (expect <= r68.hi)
     assert inside.mean() >= 0.5
-    # the lag-1 ACF identifies white FM (alpha 0) wherever it has >= 500 decimated points
+    # the identification finds white FM (alpha 0) wherever it has >= 500 decimated points
     ra = allan.oadev(y, fs, taus="octave")
-    alpha = allan._identify("oadev", allan._phase_from(y[:, None], fs, "rate"), ra.m)[:, 0]
+    alpha = ra.alpha
     enough = 200_001 // ra.m >= 500
     assert enough.sum() >= 8 and np.all(alpha[enough] == 0)
     np.testing.assert_array_equal(ra.edf[enough], r68.edf[enough])
@@ -301,9 +301,15 @@ def test_confidence_interval_against_allantools_noise_id(kind: str) -> None:
     y = power_law_rate(-1, 3000, seed=9) + 0.2 * power_law_rate(0, 3000, seed=10)
     x = np.concatenate([[0.0], np.cumsum(y)])
     r = fn(kind)(x, 1.0, taus=[1.0, 4.0, 16.0, 64.0], data_type="phase")
+    d = 3 if kind in ("hdev", "ohdev") else 2
+    overlapping = kind in ("oadev", "mdev", "tdev", "ohdev")
+    modified = kind in ("mdev", "tdev")
+    # our own identification picks the type (r.alpha); for that type the interval is
+    # allantools' Greenhall EDF and chi-square interval to the last digit
     for i, m in enumerate(r.m.tolist()):
-        lo, hi = ci.confidence_interval_noiseID(x, r.dev[i], m, dev_type=kind,
-                                                data_type="phase", ci=0.683)
+        edf = ci.edf_greenhall(alpha=int(r.alpha[i]), d=d, m=m, N=x.size,
+                               overlapping=overlapping, modified=modified)
+        lo, hi = ci.confidence_interval(r.dev[i], edf, ci=0.683)
         assert r.lo[i] == pytest.approx(lo, rel=1e-9)
         assert r.hi[i] == pytest.approx(hi, rel=1e-9)
 
@@ -424,33 +430,45 @@ def test_oadev_from_sums_equals_oadev() -> None:
     np.testing.assert_allclose(rs.edf, r.edf, rtol=1e-14)
     np.testing.assert_allclose(rs.lo, r.lo, rtol=1e-14)
     np.testing.assert_allclose(rs.hi, r.hi, rtol=1e-14)
-    r1 = allan.oadev_from_sums(fs, r.m, s[:, 0], cnt, n_samples=5000)
-    assert r1.dev.shape == (r.m.size,)
+    # with the identification sums of the same record: the same types, EDF and bounds as
+    # oadev's own identification
+    auto = allan.oadev(y, fs, taus="octave")
+    ident = noise_ident.ident_sums(x, r.m)
+    ra = allan.oadev_from_sums(fs, r.m, s, cnt, n_samples=5000, ident=ident)
+    np.testing.assert_array_equal(ra.alpha, auto.alpha)
+    np.testing.assert_allclose(ra.edf, auto.edf, rtol=1e-14)
+    np.testing.assert_allclose(ra.lo, auto.lo, rtol=1e-14)
+    r1 = allan.oadev_from_sums(fs, r.m, s[:, 0], cnt, n_samples=5000, alpha=0)
+    assert r1.dev.shape == (r.m.size,) and r1.alpha.shape == (r.m.size,)
 
 
-def test_oadev_from_sums_slope_alpha() -> None:
+def test_oadev_from_sums_given_alpha_and_errors() -> None:
     m = 2 ** np.arange(10)
     fs = 1.0
     tau = m / fs
     count = 100_000 - 2 * m
-    for mu, alpha in ((-1.0, 0), (0.0, -1), (1.0, -2), (-2.0, 1), (2.0, -2), (-1.2, 0)):
+    for mu, alpha in ((-1.0, 0), (0.0, -1), (1.0, -2), (-2.0, 1)):
         avar = tau**mu
         sumsq = avar * 2.0 * tau**2 * count
-        r = allan.oadev_from_sums(fs, m, sumsq, count, n_samples=100_000)
+        r = allan.oadev_from_sums(fs, m, sumsq, count, n_samples=100_000, alpha=alpha)
         np.testing.assert_allclose(r.var, avar, rtol=1e-12)
+        assert np.all(r.alpha == alpha)
         for i, mm in enumerate(m.tolist()):
             e = allan.greenhall_edf(alpha, 2, mm, mm, mm, 100_001)
             assert r.edf[i] == pytest.approx(e, rel=1e-12), (mu, mm)
-    one = allan.oadev_from_sums(fs, [4], [8.0], [10], n_samples=100)
+    one = allan.oadev_from_sums(fs, [4], [8.0], [10], n_samples=100, alpha=0)
     assert one.edf[0] == pytest.approx(allan.greenhall_edf(0, 2, 4, 4, 4, 101))
+    # no identification sums and no type: refused, never a guessed type
+    with pytest.raises(ValueError, match="ident"):
+        allan.oadev_from_sums(fs, m, np.ones(10), count, n_samples=100_000)
     with pytest.raises(ValueError):
-        allan.oadev_from_sums(fs, m, np.ones(3), count, n_samples=100_000)
+        allan.oadev_from_sums(fs, m, np.ones(3), count, n_samples=100_000, alpha=0)
     with pytest.raises(ValueError):
-        allan.oadev_from_sums(fs, m, np.ones(10), np.zeros(10), n_samples=100_000)
+        allan.oadev_from_sums(fs, m, np.ones(10), np.zeros(10), n_samples=100_000, alpha=0)
     with pytest.raises(ValueError):
-        allan.oadev_from_sums(0.0, m, np.ones(10), count, n_samples=100_000)
+        allan.oadev_from_sums(0.0, m, np.ones(10), count, n_samples=100_000, alpha=0)
     with pytest.raises(ValueError):
-        allan.oadev_from_sums(fs, m, np.ones(10), count, n_samples=100)
+        allan.oadev_from_sums(fs, m, np.ones(10), count, n_samples=100, alpha=0)
 
 
 # ------------------------------------------------------------------------------------------

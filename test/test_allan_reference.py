@@ -299,14 +299,18 @@ def test_stable32_octave_table(kind: str) -> None:
     assert r.m[:k].tolist() == rows[:, 0].astype(int).tolist()
     assert r.n[:k].tolist() == rows[:, 1].astype(int).tolist()
     np.testing.assert_allclose(r.dev[:k], rows[:, 4], rtol=1e-4)
-    # Stable32 identifies white FM (alpha 0) at every octave tau; our lag-1 ACF does too where
-    # it applies (>= 30 decimated points) and carries it on beyond
+    # Stable32 identifies white FM (alpha 0) at every octave tau. Where our rule
+    # (noise_ident) also settles on white FM the bounds agree to 1e-3 (the residual, ~4e-4,
+    # is systematic: Stable32's intervals are very slightly narrower; the table's 5-digit
+    # rounding alone is 5e-5). Where the record is too short to exclude other types our
+    # band is the widest plausible one: never narrower than Stable32's.
     assert np.all(rows[:, 2] == 0)
-    # Stable32 uses Greenhall's EDF with chi-square bounds for all six kinds: our bounds with
-    # the identified noise agree to 1e-3 (the residual, ~4e-4, is systematic: Stable32's
-    # intervals are very slightly narrower; the table's 5-digit rounding alone is 5e-5)
-    np.testing.assert_allclose(r.lo[:k], rows[:, 3], rtol=1e-3)
-    np.testing.assert_allclose(r.hi[:k], rows[:, 5], rtol=1e-3)
+    same = r.alpha[:k] == 0
+    assert same.sum() >= k - 3 and np.all(same[: k - 3])
+    np.testing.assert_allclose(r.lo[:k][same], rows[same, 3], rtol=1e-3)
+    np.testing.assert_allclose(r.hi[:k][same], rows[same, 5], rtol=1e-3)
+    assert np.all(r.lo[:k] <= rows[:, 3] * (1 + 1e-3))
+    assert np.all(r.hi[:k] >= rows[:, 5] * (1 - 1e-3))
     r0 = getattr(allan, kind)(x, 1.0, taus=rows[:, 0], data_type="phase",
                               noise_type=rows[:, 2].astype(int))
     np.testing.assert_allclose(r0.lo, rows[:, 3], rtol=1e-3)

@@ -26,7 +26,6 @@ from sensor_msgs.msg import Imu  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from allan_ros.allan import oadev_from_sums  # noqa: E402
 from allan_ros.nodes.analyzer_node import AllanAnalyzerNode  # noqa: E402
 from allan_ros.nodes.common import LATCHED_QOS, SENSOR_QOS, to_time  # noqa: E402
 from allan_ros.nodes.driver_node import LSM9DS1DriverNode  # noqa: E402
@@ -244,10 +243,12 @@ def test_analyzer_matches_offline_analysis_and_latches(ros, tmp_path: Path) -> N
     cfg = node.analyzer.config.detector
     segs = static_segments(samples, cfg, fs=fs)
     assert segs
-    sumsq, count, n_used = pooled_oavar(samples.gyro, fs, m, segs)
-    offline = oadev_from_sums(fs, m, sumsq, count, n_samples=int(n_used))
+    offline = pooled_oavar(samples.gyro, fs, m, segs).result(fs, m)
     for a in range(3):
+        # the published curve and its band are the offline ones
         np.testing.assert_allclose(curve[a, 1], offline.dev[:, a], rtol=1e-9)
+        np.testing.assert_allclose(curve[a, 2], offline.lo[:, a], rtol=1e-9)
+        np.testing.assert_allclose(curve[a, 3], offline.hi[:, a], rtol=1e-9)
         np.testing.assert_allclose(curve[a, 4], offline.n, rtol=0)
         assert np.all(curve[a, 2] < curve[a, 1]) and np.all(curve[a, 1] < curve[a, 3])
     noise = unpack(got["noise"][-1])  # (axis, term, field)
@@ -333,8 +334,7 @@ def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
     curve = unpack(curves[-1])
     m = np.rint(curve[0, 0] * fs).astype(np.int64)
     segs = static_segments(samples, analyzer.analyzer.config.detector, fs=fs)
-    sumsq, count, n_used = pooled_oavar(samples.accel, fs, m, segs)
-    offline = oadev_from_sums(fs, m, sumsq, count, n_samples=int(n_used))
+    offline = pooled_oavar(samples.accel, fs, m, segs).result(fs, m)
     for a in range(3):
         np.testing.assert_allclose(curve[a, 1], offline.dev[:, a], rtol=1e-9)
     driver.destroy_node()

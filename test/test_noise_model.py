@@ -332,7 +332,8 @@ def test_pooled_results_carry_their_sample_count_to_the_fit() -> None:
     y = rng.standard_normal(5000)
     r = oadev(y, 10.0, taus="octave")
     assert r.n_samples == 5000 == _n_samples_of(r)
-    pooled = oadev_from_sums(10.0, [1, 2], [10.0, 20.0], [4000, 3996], n_samples=4002)
+    pooled = oadev_from_sums(10.0, [1, 2], [10.0, 20.0], [4000, 3996], n_samples=4002,
+                             alpha=0)
     assert _n_samples_of(pooled) == 4002
 
 

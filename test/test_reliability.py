@@ -40,10 +40,10 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from curve_helpers import assert_same_curve
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from allan_ros import allan
 from allan_ros.io import InputError, list_imu_topics, read_bag, read_csv
 from allan_ros.io.bags import read_rosbags, typestore
 from allan_ros.io.mcap_fast import read_mcap
@@ -813,11 +813,7 @@ def test_analyzer_soak_thirty_simulated_minutes() -> None:
     assert len(segs) >= 10
     for sensor, data in (("gyro", rec_.gyro), ("accel", rec_.accel)):
         res = getattr(an, f"{sensor}_result")()
-        s, cnt, ns = pooled_oavar(data, fs, an.m, segs)
-        keep = cnt > 0
-        ref = allan.oadev_from_sums(fs, an.m[keep], s[keep], cnt[keep], n_samples=ns)
-        assert np.array_equal(res.m, ref.m) and np.array_equal(res.n, ref.n)
-        np.testing.assert_allclose(res.dev, ref.dev, rtol=1e-9)
+        assert_same_curve(res, pooled_oavar(data, fs, an.m, segs).result(fs, an.m))
 
 
 # =============================================================================================

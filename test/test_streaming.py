@@ -6,6 +6,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from curve_helpers import assert_same_curve
 
 from allan_ros import allan
 from allan_ros.samples import ImuSamples
@@ -78,8 +79,9 @@ def test_m_grid() -> None:
         m_grid(10.0, -1.0)
     with pytest.raises(ValueError):
         m_grid(10.0, 1.0, 0)
-    # the stated bound: <= 150 MB for 6 axes at 952 Hz with the default tau_max
-    assert accumulator_bytes(952.0, StreamingConfig().tau_max_s, 6) <= 150e6
+    # the stated bound: <= 180 MB for 6 axes at 952 Hz with the default tau_max (3 m_max
+    # angle points: the noise-identification pairs reach 3 m back)
+    assert accumulator_bytes(952.0, StreamingConfig().tau_max_s, 6) <= 180e6
     acc = AllanAccumulator(952.0, m_grid(952.0, 10.0), 6)
     assert acc._buf.nbytes <= accumulator_bytes(952.0, 10.0, 6)
     acc = AllanAccumulator(952.0, [1, 9520], 6)
@@ -149,15 +151,12 @@ def test_several_windows_equal_pooled_offline_sums() -> None:
     np.testing.assert_allclose(s[c > 0], s_ref[c > 0], rtol=1e-9)
     assert np.all(s[c == 0] == 0)
     # the offline helper applies the same rule
-    s2, c2, ns2 = pooled_oavar(y, fs, m, segments)
+    pooled = pooled_oavar(y, fs, m, segments)
+    s2, c2, ns2 = pooled.sumsq, pooled.counts, pooled.n_samples
     assert np.array_equal(c2, c_ref) and ns2 == ns
     np.testing.assert_allclose(s2[c > 0], s_ref[c > 0], rtol=1e-9)
-    # and so does the result
-    keep = c > 0
-    res = acc.result()
-    ref = allan.oadev_from_sums(fs, m[keep], s2[keep], c2[keep], n_samples=ns2)
-    np.testing.assert_allclose(res.dev, ref.dev, rtol=1e-9)
-    np.testing.assert_allclose(res.edf, ref.edf, rtol=1e-9)
+    # and so does the result: the same curve, band and noise types
+    assert_same_curve(acc.result(), pooled.result(fs, m))
     assert acc.windows == len(segments)
 
 
@@ -166,15 +165,14 @@ def test_pooled_oavar_single_window_and_1d() -> None:
     fs = 10.0
     y = rate_record(5000, rng, c=1)[:, 0]
     m = np.array([1, 4, 16, 64, 256])
-    s, c, ns = pooled_oavar(y, fs, m, [(0, 5000)])
-    assert s.shape == (5,) and ns == 5000
-    res = allan.oadev_from_sums(fs, m, s, c, n_samples=ns)
+    pooled = pooled_oavar(y, fs, m, [(0, 5000)])
+    assert pooled.sumsq.shape == (5,) and pooled.n_samples == 5000
     ref = allan.oadev(y, fs, taus=m / fs)
-    np.testing.assert_allclose(res.dev, ref.dev, rtol=1e-9)
-    assert np.array_equal(c, ref.n)
+    # one window: the pooled path, the live accumulator and oadev give one curve and band
+    assert_same_curve(pooled.result(fs, m), ref)
     acc = AllanAccumulator(fs, m, 1)
     acc.add(y)
-    np.testing.assert_allclose(acc.result().dev, ref.dev, rtol=1e-9)
+    assert_same_curve(acc.result(), ref)
     with pytest.raises(ValueError, match="outside"):
         pooled_oavar(y, fs, m, [(0, 6000)])
     y2 = y.copy()
@@ -244,7 +242,7 @@ def test_accumulator_memory_is_bounded() -> None:
         last, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert acc.n_samples > 100 * acc._cap / 3
+    assert acc.n_samples > 20 * acc._cap          # many compactions
     assert acc.nbytes == nbytes
     assert last - first < 64 * 1024
     assert peak - first < 2 * chunk.nbytes * len(m) + 1_000_000
@@ -290,12 +288,9 @@ def test_analyzer_equals_offline_pipeline() -> None:
         np.testing.assert_allclose(e.accel_mean, accel[a:b].mean(axis=0), rtol=1e-12)
     for sensor, data in (("gyro", gyro), ("accel", accel)):
         res = getattr(an, f"{sensor}_result")()
-        s, c, ns = pooled_oavar(data, fs, an.m, segs)
-        keep = c > 0
-        ref = allan.oadev_from_sums(fs, an.m[keep], s[keep], c[keep], n_samples=ns)
-        assert np.array_equal(res.m, ref.m) and np.array_equal(res.n, ref.n)
-        np.testing.assert_allclose(res.dev, ref.dev, rtol=1e-9)
-        assert res.dev.shape == (keep.sum(), 3)
+        ref = pooled_oavar(data, fs, an.m, segs).result(fs, an.m)
+        assert_same_curve(res, ref)
+        assert res.dev.shape == (ref.m.size, 3)
     cnt = an.counters
     assert cnt.accepted == t.shape[0] and cnt.gaps == 1 and cnt.windows == 4
     assert cnt.static_time_s == pytest.approx(sum(b - a for a, b in segs) / fs)
@@ -392,10 +387,7 @@ def test_bad_samples_are_counted_and_never_raise() -> None:
     segs = static_segments(s, det, fs=fs, gyro_limit=4.3, accel_limit=39.0)
     assert [(e.t_start, e.t_end, e.n) for e in stops] == [
         (t2[a], t2[b - 1], b - a) for a, b in segs]
-    ss, c, ns = pooled_oavar(g2, fs, an.m, segs)
-    keep = c > 0
-    ref = allan.oadev_from_sums(fs, an.m[keep], ss[keep], c[keep], n_samples=ns)
-    np.testing.assert_allclose(an.gyro_result().dev, ref.dev, rtol=1e-9)
+    assert_same_curve(an.gyro_result(), pooled_oavar(g2, fs, an.m, segs).result(fs, an.m))
     # garbage in one batch, then good data: still no exception
     an.add(np.full(5, np.nan), np.full((5, 3), np.inf), np.zeros((5, 3)))
     an.add([], np.empty((0, 3)), np.empty((0, 3)))
