@@ -39,6 +39,7 @@ working memory stays O(N c) whatever the number of averaging factors).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Union
 
@@ -942,6 +943,12 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
     return out
 
 
+def _kind_edf(kind: str, n_phase: int) -> Callable[[int, np.ndarray], np.ndarray]:
+    """``f(alpha, m) -> edf (k,)`` of ``kind`` on ``n_phase`` points, for
+    :func:`allan_ros.noise_ident.identify` (which cannot import this module)."""
+    return lambda alpha, m: _edf_many(kind, int(alpha), np.asarray(m), n_phase)
+
+
 def _edf_table(kind: str, alpha: np.ndarray, m: np.ndarray, n_phase: int) -> np.ndarray:
     """EDF (k, c) for the noise types ``alpha`` (k, c) at the averaging factors ``m`` (k,)."""
     out = np.empty(alpha.shape, dtype=np.float64)
@@ -1004,10 +1011,8 @@ def _deviation(kind: str, data: Any, fs: float, taus: TauSpec, data_type: str,
     d = _KIND_INFO[kind][0]
     n_phase = int(x.shape[0])
     if noise_type is None:
-        m_id, index = noise_ident.ident_points(m)
-        alpha, edf = noise_ident.identify(
-            lambda a, mm: _edf_many(kind, int(a), np.asarray(mm), n_phase),
-            noise_ident.ident_sums(x, m_id), cnt, m, index)
+        ident = noise_ident.ident_sums(x, noise_ident.ident_points(m))
+        alpha, edf = noise_ident.identify(_kind_edf(kind, n_phase), ident, cnt, m)
     else:
         alpha = _alpha_array(noise_type, m.size, x.shape[1], d)
         edf = _edf_table(kind, alpha, m, n_phase)
@@ -1396,8 +1401,7 @@ def oadev_from_sums(fs: float, m: Any, sumsq: Any, count: Any, *, n_samples: int
     else:
         if ident.pm.shape[1] != s2.shape[1]:
             raise ValueError(f"ident has {ident.pm.shape[1]} columns, sumsq {s2.shape[1]}")
-        al, edf = noise_ident.identify(
-            lambda a, mm: _edf_many("oadev", int(a), np.asarray(mm), n_phase), ident, cnt, mi)
+        al, edf = noise_ident.identify(_kind_edf("oadev", n_phase), ident, cnt, mi)
     dev = np.sqrt(var)
     lo, hi = confidence_bounds(dev, edf, conf)
     if one_d:

@@ -125,35 +125,24 @@ class IdentSums:
                          self.qh[keep], self.km[keep], self.kh[keep])
 
 
-def ident_points(m: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The averaging factors the statistics are computed at, and for every ``m`` the index of
-    the one it takes its plausible types from.
+def ident_points(m: Any) -> np.ndarray:
+    """The averaging factors (sorted, int64, a subset of ``m``) the statistics are computed
+    at; every ``m`` takes its plausible types from the nearest of them in log tau
+    (:func:`nearest_index`, as :func:`identify` does).
 
     Grids of up to 128 factors use every one; denser grids (``taus='all'``, dense decades)
     ~10 factors per decade (the factors of ``m`` nearest to ``10**(i/10)``), each ``m``
     taking the nearest of them in log tau: the noise type changes on the scale of decades,
     and the direct sums cost O(N) per factor.
-
-    Returns
-    -------
-    m_id : ndarray of int64
-        Sorted factors, a subset of ``m``.
-    index : ndarray of int64, shape like ``m``
-        ``m_id[index[i]]`` serves ``m[i]``.
     """
     mi = np.atleast_1d(np.asarray(m, dtype=np.int64))
-    if mi.size <= _DENSE:
-        order = np.argsort(mi, kind="stable")
-        m_id = mi[order]
-        index = np.empty(mi.size, dtype=np.int64)
-        index[order] = np.arange(mi.size)
-        return m_id, index
-    lm = np.log10(mi.astype(np.float64))
-    targets = np.arange(math.floor(lm.min() * _ID_PER_DECADE),
-                        math.ceil(lm.max() * _ID_PER_DECADE) + 1) / _ID_PER_DECADE
-    pick = np.unique(np.abs(lm[None, :] - targets[:, None]).argmin(axis=1))
-    m_id = np.unique(mi[pick])
-    return m_id, nearest_index(mi, m_id)
+    m_id = np.unique(mi)
+    if m_id.size > _DENSE:
+        lm = np.log10(m_id.astype(np.float64))
+        targets = np.arange(math.floor(lm[0] * _ID_PER_DECADE),
+                            math.ceil(lm[-1] * _ID_PER_DECADE) + 1) / _ID_PER_DECADE
+        m_id = np.unique(m_id[nearest_index(10.0 ** targets, m_id)])
+    return m_id
 
 
 def nearest_index(m: Any, m_id: Any) -> np.ndarray:
@@ -185,13 +174,16 @@ def ident_sums(x: np.ndarray, m: Any) -> IdentSums:
         if nd < 2:
             continue
         d = xa[2 * mm:] - 2.0 * xa[mm:n - mm] + xa[:nd]
+        total = np.einsum("ij,ij->j", d, d)
         for lag, p, q, cnt in ((mm, out.pm, out.qm, out.km), (mm // 2, out.ph, out.qh, out.kh)):
             if lag < 1 or nd <= lag:
                 continue
-            a = d[lag:]
-            b = d[:nd - lag]
-            p[i] = np.einsum("ij,ij->j", a, b)
-            q[i] = 0.5 * (np.einsum("ij,ij->j", a, a) + np.einsum("ij,ij->j", b, b))
+            p[i] = np.einsum("ij,ij->j", d[lag:], d[:nd - lag])
+            # sum of the later and of the earlier member of each pair: the total less the
+            # first / last ``lag`` squares
+            head = np.einsum("ij,ij->j", d[:lag], d[:lag])
+            tail = np.einsum("ij,ij->j", d[nd - lag:], d[nd - lag:])
+            q[i] = total - 0.5 * (head + tail)
             cnt[i] = nd - lag
     return out
 
@@ -225,8 +217,7 @@ def plausible_types(ident: IdentSums) -> np.ndarray:
 
 
 def identify(kind_edf: Any, ident: IdentSums, n_terms: np.ndarray,
-             m: np.ndarray | None = None, index: np.ndarray | None = None
-             ) -> tuple[np.ndarray, np.ndarray]:
+             m: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The rule of the module docstring: ``(alpha, edf)``, both (k, c).
 
     Parameters
@@ -238,31 +229,29 @@ def identify(kind_edf: Any, ident: IdentSums, n_terms: np.ndarray,
         The statistics at the estimator's averaging factors.
     n_terms : ndarray of int, shape (k,)
         Terms in each estimate (the EDF never exceeds it).
-    m, index : ndarray, optional
-        The estimator's averaging factors, when they are not ``ident.m``, and for each the
-        row of ``ident`` that serves it (default: the nearest in log tau).
+    m : ndarray, optional
+        The estimator's averaging factors, when they are not ``ident.m`` (a thinned
+        :func:`ident_points` grid): each takes the row of ``ident`` nearest in log tau.
     """
     pl = plausible_types(ident)
     if m is None:
         m = ident.m
     else:
-        if index is None:
-            index = nearest_index(m, ident.m)
-        pl = pl[:, np.asarray(index, dtype=np.int64)]
+        pl = pl[:, nearest_index(m, ident.m)]
     m = np.asarray(m, dtype=np.int64)
     k, c = pl.shape[1:]
+    uncertain = pl.sum(axis=0) > 1
     edf = np.full((k, c), np.inf)
     alpha = np.zeros((k, c), dtype=np.int64)
-    per: dict[int, np.ndarray] = {}
     for i, a in enumerate(ALPHAS):
-        per[a] = np.broadcast_to(np.asarray(kind_edf(a, m), dtype=np.float64)[:, None],
-                                 (k, c))
-        better = pl[i] & (per[a] < edf)
-        edf = np.where(better, per[a], edf)
+        # the white-FM EDF is the ceiling wherever the type is uncertain; other types' EDF is
+        # needed only where they are plausible (each is an EDF table over every m)
+        take = pl[i] | uncertain if a == 0 else pl[i]
+        if not take.any():
+            continue
+        e = np.broadcast_to(np.asarray(kind_edf(a, m), dtype=np.float64)[:, None], (k, c))
+        better = take & (e < edf)
+        edf = np.where(better, e, edf)
         alpha = np.where(better, a, alpha)
-    uncertain = pl.sum(axis=0) > 1
-    cap = uncertain & (per[0] < edf)
-    edf = np.where(cap, per[0], edf)
-    alpha = np.where(cap, 0, alpha)
     edf = np.minimum(edf, np.asarray(n_terms, dtype=np.float64)[:, None])
     return alpha, edf

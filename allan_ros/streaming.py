@@ -210,10 +210,6 @@ class AllanAccumulator:
         """Copies of the pooled ``(sumsq (k, c), count (k,), n_samples)``."""
         return self._sum + self._comp, self._count.copy(), self.n_samples
 
-    def ident(self) -> IdentSums:
-        """A copy of the pooled noise-identification sums (all ``m``)."""
-        return self._id + IdentSums.zeros(self.m, self.columns)
-
     def reset(self) -> None:
         """Drop all sums and the open window."""
         self._sum[:] = 0.0
@@ -368,8 +364,7 @@ class AllanAccumulator:
         sumsq = (self._sum + self._comp)[keep]
         if self.columns == 1:
             sumsq = sumsq[:, 0]
-        m_id = noise_ident.ident_points(self.m)[0]
-        ident = self._id.select(np.searchsorted(self.m, m_id))
+        ident = self._id.select(np.searchsorted(self.m, noise_ident.ident_points(self.m)))
         return allan.oadev_from_sums(self.fs, self.m[keep], sumsq, self._count[keep],
                                      n_samples=self.n_samples, ident=ident, alpha=alpha,
                                      confidence=confidence)
@@ -448,7 +443,7 @@ def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
     fn = allan.oavar_sums_auto if sums is None else sums
     total = np.zeros((mi.size, a2.shape[1]))
     count = np.zeros(mi.size, dtype=np.int64)
-    m_id = noise_ident.ident_points(mi)[0]
+    m_id = noise_ident.ident_points(mi)
     ident = IdentSums.zeros(m_id, a2.shape[1])
     n_samples = 0
     n = a2.shape[0]

@@ -83,7 +83,6 @@ def test_generator_matches_theory() -> None:
         mean = (r.dev**2).mean(axis=1)
         # 200 records: the mean AVAR is known to a few % at the longest tau
         tol = 3.0 * np.sqrt(2.0 / (200 * r.edf[:, 0])) + 0.01
-        np.testing.assert_allclose(mean / true_avar(spec, m), 1.0, atol=0, rtol=1)  # finite
         assert np.all(np.abs(mean / true_avar(spec, m) - 1.0) < tol), (a, mean)
 
 
