@@ -158,10 +158,16 @@ def nearest_index(m: Any, m_id: Any) -> np.ndarray:
     return np.where(lm - left <= right - lm, j - 1, j).astype(np.int64)
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    # einsum, not np.dot: no BLAS call (an OpenBLAS pool woken here spins on the core that the
+    # FFT engine's column threads need next; see allan_ros.fast)
+    return float(np.einsum("i,i->", a, b))
+
+
 def ident_sums(x: np.ndarray, m: Any) -> IdentSums:
     """:class:`IdentSums` of one window of angle points ``x`` (N, c) at factors ``m``.
 
-    Direct sums, O(N) per averaging factor (vectorised over the columns).
+    Direct sums, O(N) per averaging factor and column, on contiguous columns.
     """
     xa = np.asarray(x, dtype=np.float64)
     if xa.ndim == 1:
@@ -169,22 +175,24 @@ def ident_sums(x: np.ndarray, m: Any) -> IdentSums:
     mi = np.atleast_1d(np.asarray(m, dtype=np.int64))
     out = IdentSums.zeros(mi, xa.shape[1])
     n = xa.shape[0]
+    cols = np.ascontiguousarray(xa.T)
     for i, mm in enumerate(mi.tolist()):
         nd = n - 2 * mm
         if nd < 2:
             continue
-        d = xa[2 * mm:] - 2.0 * xa[mm:n - mm] + xa[:nd]
-        total = np.einsum("ij,ij->j", d, d)
-        for lag, p, q, cnt in ((mm, out.pm, out.qm, out.km), (mm // 2, out.ph, out.qh, out.kh)):
-            if lag < 1 or nd <= lag:
-                continue
-            p[i] = np.einsum("ij,ij->j", d[lag:], d[:nd - lag])
-            # sum of the later and of the earlier member of each pair: the total less the
-            # first / last ``lag`` squares
-            head = np.einsum("ij,ij->j", d[:lag], d[:lag])
-            tail = np.einsum("ij,ij->j", d[nd - lag:], d[nd - lag:])
-            q[i] = total - 0.5 * (head + tail)
-            cnt[i] = nd - lag
+        lags = ((mm, out.pm, out.qm, out.km), (mm // 2, out.ph, out.qh, out.kh))
+        for j, col in enumerate(cols):
+            d = col[2 * mm:] - 2.0 * col[mm:n - mm]
+            d += col[:nd]
+            total = _dot(d, d)
+            for lag, p, q, cnt in lags:
+                if lag < 1 or nd <= lag:
+                    continue
+                p[i, j] = _dot(d[lag:], d[:nd - lag])
+                # the later and the earlier member of each pair: the total less the first /
+                # last ``lag`` squares
+                q[i, j] = total - 0.5 * (_dot(d[:lag], d[:lag]) + _dot(d[nd - lag:], d[nd - lag:]))
+                cnt[i] = nd - lag
     return out
 
 

@@ -292,22 +292,26 @@ class AllanAccumulator:
                 valid = (p0 + i)[None, :] >= self._two_m[:kk, None]
                 lag1 = idx[None, :] - m[:, None]
                 lag2 = np.maximum(lag1 - m[:, None], 0)
-                d = buf[idx][None, :, :] - 2.0 * buf[np.maximum(lag1, 0)] + buf[lag2]
+                x1 = buf[np.maximum(lag1, 0)]
+                x2 = buf[lag2]
+                d = buf[idx][None, :, :] - 2.0 * x1 + x2
                 d *= valid[:, :, None]
-                np.einsum("kbc,kbc->kc", d, d, out=part)
+                d2 = d * d
+                part[:] = d2.sum(axis=1)
                 cnt[:] = valid.sum(axis=1)
                 jw = (p0 + i)[None, :]
-                for lag, p, q, c in self._id_targets(kk):
-                    ok = (lag[:, None] >= 1) & (jw >= self._two_m[:kk, None] + lag[:, None])
-                    i0 = np.maximum(idx[None, :] - lag[:, None], 0)
-                    dl = (buf[i0] - 2.0 * buf[np.maximum(i0 - m[:, None], 0)]
-                          + buf[np.maximum(i0 - 2 * m[:, None], 0)])
-                    dl *= ok[:, :, None]
-                    dd = d * ok[:, :, None]
-                    p += np.einsum("kbc,kbc->kc", dd, dl)
-                    q += 0.5 * (np.einsum("kbc,kbc->kc", dd, dd)
-                                + np.einsum("kbc,kbc->kc", dl, dl))
-                    c += ok.sum(axis=1)
+                ids = self._id
+                # lag m: D(j - m) shares x[j-m] and x[j-2m] with D(j)
+                ok = jw >= 3 * m[:, None]
+                dl = x1 - 2.0 * x2 + buf[np.maximum(lag2 - m[:, None], 0)]
+                self._add_pairs(kk, ok, d, d2, dl, ids.pm, ids.qm, ids.km)
+                # lag h = m // 2 (none for m = 1)
+                h = self._half[:kk, None]
+                ok = (h >= 1) & (jw >= self._two_m[:kk, None] + h)
+                i0 = np.maximum(idx[None, :] - h, 0)
+                dl = (buf[i0] - 2.0 * buf[np.maximum(i0 - m[:, None], 0)]
+                      + buf[np.maximum(i0 - 2 * m[:, None], 0)])
+                self._add_pairs(kk, ok, d, d2, dl, ids.ph, ids.qh, ids.kh)
             else:
                 for j, mj in enumerate(m.tolist()):
                     start = max(0, 2 * mj - p0)
@@ -339,6 +343,17 @@ class AllanAccumulator:
             self._count[:kk] += cnt
         self._pos = pos + b
         self._wlen = p0 + b
+
+    @staticmethod
+    def _add_pairs(kk: int, ok: np.ndarray, d: np.ndarray, d2: np.ndarray, dl: np.ndarray,
+                   p: np.ndarray, q: np.ndarray, c: np.ndarray) -> None:
+        """Add the pairs (D(j), D(j - lag)) marked ``ok`` (kk, b) of a gathered batch: ``d``
+        the masked D(j), ``d2`` its squares, ``dl`` the D(j - lag) (kk, b, columns)."""
+        dl *= ok[:, :, None]
+        p[:kk] += np.einsum("kbc,kbc->kc", d, dl)
+        q[:kk] += 0.5 * (np.einsum("kb,kbc->kc", ok.astype(np.float64), d2)
+                         + np.einsum("kbc,kbc->kc", dl, dl))
+        c[:kk] += ok.sum(axis=1)
 
     def _id_targets(self, kk: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray,
                                                   np.ndarray]]:
