@@ -1352,7 +1352,7 @@ def oadev_from_sums(fs: float, m: Any, sumsq: Any, count: Any, *, n_samples: int
         Greenhall's N is taken as ``n_samples + 1`` (the phase points of one record).
     ident : IdentSums, optional
         The noise-identification statistics pooled over the same windows
-        (:func:`allan_ros.noise_ident.ident_sums`, :func:`allan_ros.streaming.pooled_oavar`,
+        (:func:`allan_ros.noise_ident.ident_sums`, :func:`allan_ros.pooling.pooled_oavar`,
         the live accumulator); the noise type per tau is chosen from them by
         :func:`allan_ros.noise_ident.identify`, the rule every path uses. Its factors may be a
         thinned subset of ``m`` (each ``m`` uses the nearest in log tau).

@@ -9,7 +9,7 @@ Data flow::
                --fit_result-------> IEEE 952 terms per axis (noise_model)
                --build_report-----> report dict, schema 1 (report.py writes it)
 
-The analyzer node keeps the same pooled sums incrementally (``streaming.AllanAccumulator``) and
+The analyzer node keeps the same pooled sums incrementally (``pooling.AllanAccumulator``) and
 calls :func:`build_report` on its ``AllanResult``; the offline tool calls :func:`analyze`, which
 computes the sums in one pass over the record. Same rule, same numbers.
 """
@@ -27,10 +27,10 @@ import numpy as np
 from allan_ros import __version__
 from allan_ros.allan import AllanResult, tau_grid
 from allan_ros.noise_model import axis_fit_to_dict, discrete_time, fit_result, kalibr_block
+from allan_ros.pooling import pooled_oavar
 from allan_ros.report import SCHEMA_VERSION
 from allan_ros.samples import ImuSamples
 from allan_ros.segments import DetectorConfig, static_segments
-from allan_ros.streaming import pooled_oavar
 
 AXES = ("x", "y", "z")
 UNITS = {"gyro": "rad/s", "accel": "m/s^2"}

@@ -509,7 +509,7 @@ def _analyse_generic(data: Any, opts: Options, display: str) -> dict[str, Any]:
     from allan_ros import allan
     from allan_ros.analysis import build_report
     from allan_ros.io import timing_report
-    from allan_ros.streaming import pooled_oavar
+    from allan_ros.pooling import pooled_oavar
 
     cfg = analysis_config(opts)
     fs = float(data.rate_hz)

@@ -14,7 +14,7 @@ autocorrelations are formed, at lag ``m`` and at lag ``h = m // 2``::
     r_m = sum_k D_k D_{k+m} / (1/2 sum_k (D_k^2 + D_{k+m}^2)),   pairs inside one window,
 
 and ``r_h`` likewise.  Their numerators and denominators add over windows, so a stream can
-accumulate them exactly like the Allan sums (:class:`allan_ros.streaming.AllanAccumulator`
+accumulate them exactly like the Allan sums (:class:`allan_ros.pooling.AllanAccumulator`
 does, with the same pairs).  ``r_m`` is the lag-1 autocorrelation of the decimated twice
 differenced phase of Riley & Greenhall (2004), "Power law noise identification using the lag 1
 autocorrelation", 18th EFTF (NIST SP 1065 sec. 5.6), computed from every overlapping term

@@ -24,7 +24,8 @@ import time
 import numpy as np
 from _common import rss_mb
 
-from allan_ros.streaming import StreamingAnalyzer, StreamingConfig, accumulator_bytes
+from allan_ros.pooling import accumulator_bytes
+from allan_ros.streaming import StreamingAnalyzer, StreamingConfig
 
 BASE_RSS = 0.0
 FS = 952.0

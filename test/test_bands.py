@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from allan_ros import allan, noise_ident
-from allan_ros.streaming import pooled_oavar
+from allan_ros.pooling import pooled_oavar
 
 SLOW = os.environ.get("ALLAN_ROS_SLOW") == "1"
 N = 4096

@@ -30,9 +30,9 @@ from allan_ros.nodes.analyzer_node import AllanAnalyzerNode  # noqa: E402
 from allan_ros.nodes.common import LATCHED_QOS, SENSOR_QOS, to_time  # noqa: E402
 from allan_ros.nodes.driver_node import LSM9DS1DriverNode  # noqa: E402
 from allan_ros.nodes.messages import unpack  # noqa: E402
+from allan_ros.pooling import pooled_oavar  # noqa: E402
 from allan_ros.samples import ImuSamples  # noqa: E402
 from allan_ros.segments import static_segments  # noqa: E402
-from allan_ros.streaming import pooled_oavar  # noqa: E402
 from allan_ros.synth import NoiseSpec, generate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

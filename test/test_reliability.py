@@ -51,10 +51,11 @@ from allan_ros.io.writers import imu_cdr_payloads, write_mcap, write_rosbag2
 from allan_ros.lsm9ds1.bus import CountingBus
 from allan_ros.lsm9ds1.driver import BusError, DriverConfig, LSM9DS1Driver
 from allan_ros.lsm9ds1.sim import SimulatedLSM9DS1
+from allan_ros.pooling import pooled_oavar
 from allan_ros.report import safe_join, safe_name, write_outputs
 from allan_ros.samples import ImuSamples
 from allan_ros.segments import DetectorConfig, static_segments
-from allan_ros.streaming import StopEvent, StreamingAnalyzer, StreamingConfig, pooled_oavar
+from allan_ros.streaming import StopEvent, StreamingAnalyzer, StreamingConfig
 from allan_ros.synth import NoiseSpec
 
 ROOT = Path(__file__).resolve().parents[1]

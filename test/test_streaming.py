@@ -9,17 +9,14 @@ import pytest
 from curve_helpers import assert_same_curve
 
 from allan_ros import allan
+from allan_ros.pooling import AllanAccumulator, accumulator_bytes, m_grid, pooled_oavar
 from allan_ros.samples import ImuSamples
 from allan_ros.segments import DetectorConfig, static_segments
 from allan_ros.streaming import (
-    AllanAccumulator,
     RateChangeEvent,
     StopEvent,
     StreamingAnalyzer,
     StreamingConfig,
-    accumulator_bytes,
-    m_grid,
-    pooled_oavar,
 )
 
 G = 9.80665
