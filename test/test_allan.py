@@ -564,9 +564,9 @@ def test_vectorised_edf_equals_the_scalar_greenhall_edf() -> None:
     few-degrees-of-freedom BasicSum on arrays; it equals greenhall_edf at every m, every
     kind and noise type, through all of its branches (J <= 100, r > d + 1, r <= d + 1, the
     Taylor form of alpha = 1 for F' > 1e3)."""
-    from allan_ros.allan import _KIND_INFO, _edf_for, _edf_many
+    from allan_ros.edf import KIND_INFO, _edf_for, _edf_many
 
-    for kind, (d, _, _) in _KIND_INFO.items():
+    for kind, (d, _, _) in KIND_INFO.items():
         for n in (1000, 100_000):
             m_max = (n - 1) // (2 if d == 2 and kind in ("adev", "oadev") else 3) - 1
             ms = np.unique(np.concatenate([

@@ -67,7 +67,7 @@ def test_no_unsafe_deserialisation() -> None:
 
 CORE = ["allan_ros/allan.py", "allan_ros/fast.py", "allan_ros/noise_model.py",
         "allan_ros/segments.py", "allan_ros/pooling.py", "allan_ros/streaming.py",
-        "allan_ros/noise_ident.py", "allan_ros/synth.py",
+        "allan_ros/noise_ident.py", "allan_ros/edf.py", "allan_ros/synth.py",
         "allan_ros/analysis.py", "allan_ros/report.py", "allan_ros/plot.py",
         "allan_ros/samples.py", "allan_ros/io", "allan_ros/lsm9ds1", "allan_ros/cli.py",
         "allan_ros/progress.py"]
