@@ -40,8 +40,9 @@ working memory stays O(N c) whatever the number of averaging factors).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any, TypeVar, Union
 
 import numpy as np
 
@@ -669,6 +670,60 @@ def _deviation(kind: str, data: Any, fs: float, taus: TauSpec, data_type: str,
 
 
 
+# The parameters, returns and raises of the six estimators: one text, appended to each
+# estimator's own summary by ``_estimator_doc``.
+_ESTIMATOR_DOC = """
+    Parameters
+    ----------
+    data : array_like, shape (N,) or (N, c)
+        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
+        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
+    fs : float
+        Sample rate in Hz (tau0 = 1/fs).
+    taus : str, int or array_like
+        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
+        of averaging times in seconds; see :func:`tau_grid`.
+    data_type : {'rate', 'phase'}
+        Rate samples are integrated to the phase with their mean removed (exact for every
+        deviation); phase samples have their end-to-end linear trend removed (also exact).
+    noise_type : None, int or array_like
+        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
+        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
+        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
+        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
+        autocorrelations of the overlapping second differences; where the type is uncertain
+        the widest plausible band, never a type carried over from another tau); the type used
+        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
+        taus; an array has shape (k,) or (k, c).
+    confidence : float
+        Two-sided confidence level of ``[lo, hi]``, default 0.683.
+    axis : int
+        Sample axis of ``data``.
+
+    Returns
+    -------
+    AllanResult
+        ``dev`` in units of the input rate (TDEV: times seconds, i.e. angle); ``lo``/``hi``
+        the two-sided ``confidence`` chi-square interval on the deviation with Greenhall's
+        EDF; ``alpha`` the noise type each interval used.
+
+    Raises
+    ------
+    ValueError
+        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
+        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
+"""
+
+
+_Fn = TypeVar("_Fn", bound=Callable[..., AllanResult])
+
+
+def _estimator_doc(fn: _Fn) -> _Fn:
+    fn.__doc__ = (fn.__doc__ or "").rstrip() + "\n\n" + _ESTIMATOR_DOC.strip("\n") + "\n"
+    return fn
+
+
+@_estimator_doc
 def adev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
          noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
     """Non-overlapping Allan deviation (NIST SP 1065 eq. 7; IEEE Std 952 C.1).
@@ -676,49 +731,11 @@ def adev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str
     AVAR(tau) = 1/(2 tau^2 n) sum_{j=0}^{n-1} (x[jm+2m] - 2x[jm+m] + x[jm])^2, n = (N-1)//m - 1.
     EDF: Greenhall with d = 2, F = m and S = 1 (Greenhall's stride factor: the estimator stride
     is tau/S = m samples, i.e. non-overlapping).
-
-    Parameters
-    ----------
-    data : array_like, shape (N,) or (N, c)
-        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
-        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
-    fs : float
-        Sample rate in Hz (tau0 = 1/fs).
-    taus : str, int or array_like
-        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
-        of averaging times in seconds; see :func:`tau_grid`.
-    data_type : {'rate', 'phase'}
-        Rate samples are integrated to the phase with their mean removed (exact for every
-        deviation); phase samples have their end-to-end linear trend removed (also exact).
-    noise_type : None, int or array_like
-        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
-        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
-        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
-        autocorrelations of the overlapping second differences; where the type is uncertain
-        the widest plausible band, never a type carried over from another tau); the type used
-        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
-        taus; an array has shape (k,) or (k, c).
-    confidence : float
-        Two-sided confidence level of ``[lo, hi]``, default 0.683.
-    axis : int
-        Sample axis of ``data``.
-
-    Returns
-    -------
-    AllanResult
-        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
-        chi-square interval on the deviation with Greenhall's EDF.
-
-    Raises
-    ------
-    ValueError
-        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
-        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
     """
     return _deviation("adev", data, fs, taus, data_type, noise_type, confidence, axis)
 
 
+@_estimator_doc
 def oadev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
           noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
     """Overlapping Allan deviation (NIST SP 1065 eq. 11; the paper's eq. 2).
@@ -726,241 +743,50 @@ def oadev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: st
     AVAR(tau) = 1/(2 tau^2 (N-2m)) sum_{k=0}^{N-2m-1} (x[k+2m] - 2x[k+m] + x[k])^2, from the
     integrated angle x (the sums come from :func:`oavar_sums`).  EDF: Greenhall with d = 2,
     F = m, S = m (stride 1).
-
-    Parameters
-    ----------
-    data : array_like, shape (N,) or (N, c)
-        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
-        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
-    fs : float
-        Sample rate in Hz (tau0 = 1/fs).
-    taus : str, int or array_like
-        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
-        of averaging times in seconds; see :func:`tau_grid`.
-    data_type : {'rate', 'phase'}
-        Rate samples are integrated to the phase with their mean removed (exact for every
-        deviation); phase samples have their end-to-end linear trend removed (also exact).
-    noise_type : None, int or array_like
-        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
-        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
-        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
-        autocorrelations of the overlapping second differences; where the type is uncertain
-        the widest plausible band, never a type carried over from another tau); the type used
-        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
-        taus; an array has shape (k,) or (k, c).
-    confidence : float
-        Two-sided confidence level of ``[lo, hi]``, default 0.683.
-    axis : int
-        Sample axis of ``data``.
-
-    Returns
-    -------
-    AllanResult
-        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
-        chi-square interval on the deviation with Greenhall's EDF.
-
-    Raises
-    ------
-    ValueError
-        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
-        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
     """
     return _deviation("oadev", data, fs, taus, data_type, noise_type, confidence, axis)
 
 
+@_estimator_doc
 def mdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
          noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
     """Modified Allan deviation (NIST SP 1065 eq. 14).
 
     MVAR(tau) = 1/(2 m^2 tau^2 n) sum_j (sum_{i=j}^{j+m-1} x[i+2m] - 2x[i+m] + x[i])^2,
     n = N - 3m + 1.  EDF: Greenhall with d = 2, F = 1, S = m.
-
-    Parameters
-    ----------
-    data : array_like, shape (N,) or (N, c)
-        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
-        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
-    fs : float
-        Sample rate in Hz (tau0 = 1/fs).
-    taus : str, int or array_like
-        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
-        of averaging times in seconds; see :func:`tau_grid`.
-    data_type : {'rate', 'phase'}
-        Rate samples are integrated to the phase with their mean removed (exact for every
-        deviation); phase samples have their end-to-end linear trend removed (also exact).
-    noise_type : None, int or array_like
-        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
-        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
-        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
-        autocorrelations of the overlapping second differences; where the type is uncertain
-        the widest plausible band, never a type carried over from another tau); the type used
-        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
-        taus; an array has shape (k,) or (k, c).
-    confidence : float
-        Two-sided confidence level of ``[lo, hi]``, default 0.683.
-    axis : int
-        Sample axis of ``data``.
-
-    Returns
-    -------
-    AllanResult
-        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
-        chi-square interval on the deviation with Greenhall's EDF.
-
-    Raises
-    ------
-    ValueError
-        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
-        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
     """
     return _deviation("mdev", data, fs, taus, data_type, noise_type, confidence, axis)
 
 
+@_estimator_doc
 def hdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
          noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
     """Non-overlapping Hadamard deviation (NIST SP 1065 eq. 18).
 
     HVAR(tau) = 1/(6 tau^2 n) sum_j (x[jm+3m] - 3x[jm+2m] + 3x[jm+m] - x[jm])^2,
     n = (N-1)//m - 2.  EDF: Greenhall with d = 3, F = m, S = 1.
-
-    Parameters
-    ----------
-    data : array_like, shape (N,) or (N, c)
-        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
-        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
-    fs : float
-        Sample rate in Hz (tau0 = 1/fs).
-    taus : str, int or array_like
-        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
-        of averaging times in seconds; see :func:`tau_grid`.
-    data_type : {'rate', 'phase'}
-        Rate samples are integrated to the phase with their mean removed (exact for every
-        deviation); phase samples have their end-to-end linear trend removed (also exact).
-    noise_type : None, int or array_like
-        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
-        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
-        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
-        autocorrelations of the overlapping second differences; where the type is uncertain
-        the widest plausible band, never a type carried over from another tau); the type used
-        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
-        taus; an array has shape (k,) or (k, c).
-    confidence : float
-        Two-sided confidence level of ``[lo, hi]``, default 0.683.
-    axis : int
-        Sample axis of ``data``.
-
-    Returns
-    -------
-    AllanResult
-        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
-        chi-square interval on the deviation with Greenhall's EDF.
-
-    Raises
-    ------
-    ValueError
-        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
-        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
     """
     return _deviation("hdev", data, fs, taus, data_type, noise_type, confidence, axis)
 
 
+@_estimator_doc
 def ohdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
           noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
     """Overlapping Hadamard deviation (NIST SP 1065 eq. 20).
 
     HVAR(tau) = 1/(6 tau^2 (N-3m)) sum_k (x[k+3m] - 3x[k+2m] + 3x[k+m] - x[k])^2.
     EDF: Greenhall with d = 3, F = m, S = m.
-
-    Parameters
-    ----------
-    data : array_like, shape (N,) or (N, c)
-        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
-        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
-    fs : float
-        Sample rate in Hz (tau0 = 1/fs).
-    taus : str, int or array_like
-        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
-        of averaging times in seconds; see :func:`tau_grid`.
-    data_type : {'rate', 'phase'}
-        Rate samples are integrated to the phase with their mean removed (exact for every
-        deviation); phase samples have their end-to-end linear trend removed (also exact).
-    noise_type : None, int or array_like
-        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
-        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
-        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
-        autocorrelations of the overlapping second differences; where the type is uncertain
-        the widest plausible band, never a type carried over from another tau); the type used
-        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
-        taus; an array has shape (k,) or (k, c).
-    confidence : float
-        Two-sided confidence level of ``[lo, hi]``, default 0.683.
-    axis : int
-        Sample axis of ``data``.
-
-    Returns
-    -------
-    AllanResult
-        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
-        chi-square interval on the deviation with Greenhall's EDF.
-
-    Raises
-    ------
-    ValueError
-        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
-        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
     """
     return _deviation("ohdev", data, fs, taus, data_type, noise_type, confidence, axis)
 
 
+@_estimator_doc
 def tdev(data: Any, fs: float = 1.0, *, taus: TauSpec = "octave", data_type: str = "rate",
          noise_type: Any = None, confidence: float = 0.683, axis: int = 0) -> AllanResult:
     """Time deviation (NIST SP 1065 eq. 15): TDEV = tau / sqrt(3) * MDEV.
 
     For rate input in rad/s this is an angle deviation in rad.  EDF as for MDEV (d = 2,
     F = 1, S = m).
-
-    Parameters
-    ----------
-    data : array_like, shape (N,) or (N, c)
-        Rate samples (gyro rad/s, accel m/s^2, fractional frequency) for ``data_type='rate'``,
-        or phase / angle samples (rad, m/s, s) for ``data_type='phase'``, along ``axis``.
-    fs : float
-        Sample rate in Hz (tau0 = 1/fs).
-    taus : str, int or array_like
-        ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
-        of averaging times in seconds; see :func:`tau_grid`.
-    data_type : {'rate', 'phase'}
-        Rate samples are integrated to the phase with their mean removed (exact for every
-        deviation); phase samples have their end-to-end linear trend removed (also exact).
-    noise_type : None, int or array_like
-        Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
-        1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
-        -2 rate random walk; -3, -4 also for the Hadamard kinds).  None: identified per tau and
-        column by :mod:`allan_ros.noise_ident` (the rule of every path: lagged
-        autocorrelations of the overlapping second differences; where the type is uncertain
-        the widest plausible band, never a type carried over from another tau); the type used
-        is ``result.alpha``.  Types -3, -4 are used only when given.  An int applies to all
-        taus; an array has shape (k,) or (k, c).
-    confidence : float
-        Two-sided confidence level of ``[lo, hi]``, default 0.683.
-    axis : int
-        Sample axis of ``data``.
-
-    Returns
-    -------
-    AllanResult
-        ``dev`` in units of the input rate; ``lo``/``hi`` the two-sided ``confidence``
-        chi-square interval on the deviation with Greenhall's EDF.
-
-    Raises
-    ------
-    ValueError
-        Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
-        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
     """
     return _deviation("tdev", data, fs, taus, data_type, noise_type, confidence, axis)
 

@@ -40,6 +40,15 @@ def power_law_rate(alpha: int, n: int, seed: int) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 # result type and shapes
 # ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", allan.KINDS)
+def test_every_estimator_documents_its_parameters(kind: str) -> None:
+    # one shared text (allan._ESTIMATOR_DOC) after each estimator's own summary
+    doc = fn(kind).__doc__ or ""
+    assert doc.index("Parameters") > 0 and "Raises" in doc
+    for name in ("data", "fs", "taus", "data_type", "noise_type", "confidence", "axis"):
+        assert f"\n    {name} : " in doc, (kind, name)
+
+
 def test_result_fields_and_shapes_1d() -> None:
     rng = np.random.default_rng(0)
     r = allan.oadev(rng.standard_normal(2000), 100.0, taus="octave")
