@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["ALPHAS", "IdentSums", "ident_points", "ident_sums", "identify", "nearest_index",
-           "plausible_types"]
+           "noise_id", "plausible_types"]
 
 #: the power-law types the rule chooses from (rate PSD ~ f^alpha)
 ALPHAS: tuple[int, ...] = (2, 1, 0, -1, -2)
@@ -263,3 +263,78 @@ def identify(kind_edf: Any, ident: IdentSums, n_terms: np.ndarray,
         alpha = np.where(better, a, alpha)
     edf = np.minimum(edf, np.asarray(n_terms, dtype=np.float64)[:, None])
     return alpha, edf
+
+
+_NOISE_ID_MIN = 30        # Riley & Greenhall: at least ~30 decimated points for the lag-1 ACF
+_NOISE_ID_MAX = 1 << 20   # at most this many decimated points enter the noise identification
+
+
+# --------------------------------------------------------------------------------------------
+# the decimated lag-1 method (Riley & Greenhall 2004) as Stable32 uses it: the reference
+# --------------------------------------------------------------------------------------------
+def _lag1_acf(z: np.ndarray) -> float:
+    zc = z - np.mean(z)
+    den = float(np.dot(zc, zc))
+    if not den > 0.0:
+        return math.nan
+    return float(np.dot(zc[:-1], zc[1:])) / den
+
+
+def _detrend_quadratic(z: np.ndarray) -> np.ndarray:
+    """Least-squares residual of z after removing a quadratic in the sample index."""
+    n = z.shape[0]
+    t = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
+    p2 = t * t
+    p2 -= p2.mean()                      # 1, t, p2 are orthogonal on the symmetric grid
+    r = z - z.mean()
+    tt = float(np.dot(t, t))
+    if tt > 0:
+        r -= (float(np.dot(r, t)) / tt) * t
+    pp = float(np.dot(p2, p2))
+    if pp > 0:
+        r -= (float(np.dot(r, p2)) / pp) * p2
+    return r
+
+
+def noise_id(x: np.ndarray, m: int, *, dmax: int = 2) -> int | None:
+    """Power-law noise exponent alpha at averaging factor m by the lag-1 autocorrelation.
+
+    Riley & Greenhall (2004); NIST SP 1065 sec. 5.6: the phase record is decimated by m and its
+    quadratic trend removed; it is differenced d = 0, 1, ... times until
+    ``delta = r1 / (1 + r1) < 0.25`` (r1: lag-1 autocorrelation) or d = dmax; then
+    ``alpha = -2 delta - 2 d + 2`` and the integer type is ``-round(2 delta) - 2 d + 2``
+    (2 white PM, 1 flicker PM, 0 white FM, -1 flicker FM, -2 random walk FM, ...).
+
+    Parameters
+    ----------
+    x : ndarray, shape (N,)
+        Phase (angle) record.
+    m : int
+        Averaging factor.
+    dmax : int
+        Largest number of differences: 2 for the Allan family, 3 for the Hadamard family.
+
+    Returns
+    -------
+    int or None
+        The integer alpha, or None when fewer than 30 decimated points are available (or the
+        record is constant) so that the method does not apply.  At most the first 2^20
+        decimated points are used (the lag-1 ACF is then known to ~1e-3, far finer than the
+        0.25 steps between noise types).
+    """
+    z = np.asarray(x, dtype=np.float64)[:: int(m)][:_NOISE_ID_MAX]
+    if z.shape[0] < _NOISE_ID_MIN:
+        return None
+    z = _detrend_quadratic(z)
+    d = 0
+    while True:
+        r1 = _lag1_acf(z)
+        if not math.isfinite(r1) or r1 <= -1.0:
+            return None
+        delta = r1 / (1.0 + r1)
+        if delta < 0.25 or d >= dmax:
+            return int(-np.round(2.0 * delta) - 2 * d + 2)
+        z = np.diff(z)
+        d += 1
+        if z.shape[0] < 3:
+            return None
