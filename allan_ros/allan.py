@@ -116,6 +116,10 @@ class AllanResult:
     alpha : ndarray of int64, same shape as ``dev``, or None
         The power-law noise type whose EDF the interval uses, per tau (and column): the
         caller's ``noise_type``, or the one chosen by :mod:`allan_ros.noise_ident`.
+    tau_requested : ndarray, shape (k,), or None
+        For explicit averaging times: the time asked for on each row [s], beside the one used
+        (``tau = m / fs``, the nearest whole number of samples).  Rows follow the request
+        one to one, in its order, duplicates included.  None for the named grids.
     """
 
     kind: str
@@ -130,6 +134,7 @@ class AllanResult:
     confidence: float
     n_samples: int | None = None
     alpha: np.ndarray | None = None
+    tau_requested: np.ndarray | None = None
 
     @property
     def var(self) -> np.ndarray:
@@ -214,6 +219,16 @@ def _integrate_demeaned(col: np.ndarray, tau0: float, out: np.ndarray) -> None:
         s = t
 
 
+def check_data_type(data_type: str) -> str:
+    """``'rate'`` or ``'phase'``: what the samples are; ``'freq'`` (fractional frequency, the
+    time-and-frequency name) is rate data."""
+    if data_type == "freq":
+        return "rate"
+    if data_type not in ("rate", "phase"):
+        raise ValueError(f"data_type must be 'rate', 'freq' or 'phase', got {data_type!r}")
+    return data_type
+
+
 def _phase_from(arr: np.ndarray, fs: float, data_type: str) -> np.ndarray:
     """Phase record (N_phase, c), Fortran order (contiguous columns), de-trended as documented."""
     n, c = arr.shape
@@ -233,7 +248,7 @@ def _phase_from(arr: np.ndarray, fs: float, data_type: str) -> np.ndarray:
             slope = float(col[-1]) - x0
             x[:, j] = (col - x0) - slope * ramp
         return x
-    raise ValueError(f"data_type must be 'rate' or 'phase', got {data_type!r}")
+    raise ValueError(f"data_type must be 'rate', 'freq' or 'phase', got {data_type!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -295,8 +310,8 @@ def tau_grid(n_samples: int, fs: float, taus: TauSpec, *, kind: str = "oadev",
         a smaller m than this grid.
     kind : str
         Deviation kind the grid is for (sets the largest m).
-    data_type : {'rate', 'phase'}
-        What ``n_samples`` counts.
+    data_type : {'rate', 'freq', 'phase'}
+        What ``n_samples`` counts (``'freq'``, fractional frequency, is rate data).
 
     Returns
     -------
@@ -311,17 +326,10 @@ def tau_grid(n_samples: int, fs: float, taus: TauSpec, *, kind: str = "oadev",
     """
     fs = _check_fs(fs)
     _check_kind(kind)
-    if data_type not in ("rate", "phase"):
-        raise ValueError(f"data_type must be 'rate' or 'phase', got {data_type!r}")
+    data_type = check_data_type(data_type)
     n = int(n_samples)
     n_phase = n + 1 if data_type == "rate" else n
-    mmax = _max_m(kind, n_phase)
-    if mmax < 1:
-        need = {"adev": 6, "oadev": 4, "mdev": 4, "tdev": 4, "hdev": 9, "ohdev": 5}[kind]
-        if data_type == "rate":
-            need -= 1
-        raise ValueError(
-            f"too few samples for {kind}: {n} {data_type} samples, need at least {need}")
+    mmax = _largest_m(n, kind, data_type)
     if isinstance(taus, (bool, np.bool_)):
         raise ValueError(f"taus must be a string, an int or an array of seconds, got {taus!r}")
     if isinstance(taus, str):
@@ -344,22 +352,63 @@ def tau_grid(n_samples: int, fs: float, taus: TauSpec, *, kind: str = "oadev",
         i = np.arange(int(math.floor(top * ppd + 1e-9)) + 1)
         m = np.unique(np.round(10.0 ** (i / ppd)).astype(np.int64))
     else:
-        t = np.atleast_1d(np.asarray(taus, dtype=np.float64)).ravel()
-        if t.size == 0:
-            raise ValueError("taus is an empty array")
-        if not np.all(np.isfinite(t)):
-            raise ValueError("taus contains NaN or infinite values")
-        if np.any(t * fs < 1.0 - 1e-9):
-            raise ValueError(
-                f"tau {float(t.min())!r} s is shorter than the sample interval 1/fs = "
-                f"{1.0 / fs!r} s")
-        m = np.unique(np.round(t * fs).astype(np.int64))
+        m = np.unique(_explicit_m(np.atleast_1d(np.asarray(taus, dtype=np.float64)).ravel(),
+                                  fs))
     m = m[(m >= 1) & (m <= mmax)]
     if m.size == 0:
         raise ValueError(
             f"no valid averaging time for {kind} with {n} {data_type} samples at {fs} Hz "
             f"(largest tau {mmax / fs!r} s)")
     return m.astype(np.int64)
+
+
+def _largest_m(n: int, kind: str, data_type: str) -> int:
+    """The largest averaging factor of ``kind`` on ``n`` samples (ValueError if none)."""
+    n_phase = n + 1 if data_type == "rate" else n
+    mmax = _max_m(kind, n_phase)
+    if mmax < 1:
+        need = {"adev": 6, "oadev": 4, "mdev": 4, "tdev": 4, "hdev": 9, "ohdev": 5}[kind]
+        if data_type == "rate":
+            need -= 1
+        raise ValueError(
+            f"too few samples for {kind}: {n} {data_type} samples, need at least {need}")
+    return mmax
+
+
+def _explicit_m(t: np.ndarray, fs: float) -> np.ndarray:
+    """Averaging factors of explicit averaging times [s], in their order (checked: finite,
+    not empty, none shorter than ``1 / fs``)."""
+    if t.size == 0:
+        raise ValueError("taus is an empty array")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("taus contains NaN or infinite values")
+    if np.any(t * fs < 1.0 - 1e-9):
+        raise ValueError(
+            f"tau {float(t.min())!r} s is shorter than the sample interval 1/fs = "
+            f"{1.0 / fs!r} s")
+    with np.errstate(over="ignore", invalid="ignore"):
+        mf = np.round(t * fs)
+    return np.where(mf < 2.0**62, mf, 2.0**62).astype(np.int64)
+
+
+def _requested(n_samples: int, fs: float, taus: TauSpec, kind: str,
+               data_type: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(m, tau_requested)``: the named grids as :func:`tau_grid` makes them (``None``), or,
+    for explicit times, one factor per requested time in the request's order; a time
+    outside the valid range is an error, never a silently dropped row."""
+    if isinstance(taus, (str, int, np.integer)) and not isinstance(taus, (bool, np.bool_)):
+        return tau_grid(n_samples, fs, taus, kind=kind, data_type=data_type), None
+    if isinstance(taus, (bool, np.bool_)):
+        raise ValueError(f"taus must be a string, an int or an array of seconds, got {taus!r}")
+    mmax = _largest_m(int(n_samples), kind, data_type)
+    t = np.atleast_1d(np.asarray(taus, dtype=np.float64)).ravel()
+    m = _explicit_m(t, fs)
+    bad = m > mmax
+    if np.any(bad):
+        raise ValueError(
+            f"tau {t[bad].tolist()} s longer than the largest valid tau for {kind} with "
+            f"{int(n_samples)} {data_type} samples at {fs} Hz ({mmax / fs!r} s)")
+    return m, t
 
 
 # --------------------------------------------------------------------------------------------
@@ -573,26 +622,31 @@ def _deviation(kind: str, data: Any, fs: float, taus: TauSpec, data_type: str,
                noise_type: Any, confidence: float, axis: int) -> AllanResult:
     fs = _check_fs(fs)
     conf = check_confidence(confidence)
-    if data_type not in ("rate", "phase"):
-        raise ValueError(f"data_type must be 'rate' or 'phase', got {data_type!r}")
+    data_type = check_data_type(data_type)
     arr, one_d = _as_2d(data, axis)
-    m = tau_grid(arr.shape[0], fs, taus, kind=kind, data_type=data_type)
+    m_req, t_req = _requested(arr.shape[0], fs, taus, kind, data_type)
+    # the estimates are made once per distinct factor, then laid out as requested
+    m, back = np.unique(m_req, return_inverse=True)
     x = _phase_from(arr, fs, data_type)
     var, cnt = _variances(kind, x, m, fs)
     d = KIND_INFO[kind][0]
     n_phase = int(x.shape[0])
+    sampled = data_type == "rate"     # the angle is the exact integral of the samples
     if noise_type is None:
         ident = noise_ident.ident_sums(x, noise_ident.ident_points(m))
-        alpha, edf = noise_ident.identify(_kind_edf(kind, n_phase), ident, cnt, m)
+        alpha, edf = noise_ident.identify(_kind_edf(kind, n_phase, sampled), ident, cnt, m)
+        alpha, edf = alpha[back], edf[back]
     else:
-        alpha = _alpha_array(noise_type, m.size, x.shape[1], d)
-        edf = _edf_table(kind, alpha, m, n_phase)
+        alpha = _alpha_array(noise_type, m_req.size, x.shape[1], d)
+        edf = _edf_table(kind, alpha, m_req, n_phase, sampled)
+    var, cnt = var[back], cnt[back]
     dev = np.sqrt(np.maximum(var, 0.0))
     lo, hi = confidence_bounds(dev, edf, conf)
     if one_d:
         dev, edf, lo, hi, alpha = dev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0], alpha[:, 0]
-    return AllanResult(kind=kind, fs=fs, m=m, tau=m / fs, dev=dev, n=cnt, edf=edf, lo=lo,
-                       hi=hi, confidence=conf, n_samples=n_phase - 1, alpha=alpha)
+    return AllanResult(kind=kind, fs=fs, m=m_req, tau=m_req / fs, dev=dev, n=cnt, edf=edf,
+                       lo=lo, hi=hi, confidence=conf, n_samples=n_phase - 1, alpha=alpha,
+                       tau_requested=t_req)
 
 
 
@@ -609,10 +663,14 @@ _ESTIMATOR_DOC = """
         Sample rate in Hz (tau0 = 1/fs).
     taus : str, int or array_like
         ``'octave'`` (default), ``'decade'``, ``'all'``, an int (points per decade) or an array
-        of averaging times in seconds; see :func:`tau_grid`.
-    data_type : {'rate', 'phase'}
-        Rate samples are integrated to the phase with their mean removed (exact for every
-        deviation); phase samples have their end-to-end linear trend removed (also exact).
+        of averaging times in seconds; see :func:`tau_grid`.  Explicit times give one row
+        each, in their order (duplicates included), at the nearest whole number of samples
+        (``result.tau``), the time asked for beside it (``result.tau_requested``); a time
+        longer than the record allows is an error.
+    data_type : {'rate', 'freq', 'phase'}
+        Rate samples (``'freq'``: fractional frequency, the same) are integrated to the phase
+        with their mean removed (exact for every deviation); phase samples have their
+        end-to-end linear trend removed (also exact).
     noise_type : None, int or array_like
         Power-law exponent alpha of the rate noise for the EDF (2 white PM / angle white,
         1 flicker PM, 0 white rate (angle random walk), -1 flicker rate (bias instability),
@@ -638,7 +696,8 @@ _ESTIMATOR_DOC = """
     ------
     ValueError
         Empty or non-finite data, ``fs <= 0``, unknown ``taus`` string, a tau shorter than
-        ``1/fs``, too few samples, bad ``noise_type``/``confidence``/``data_type``.
+        ``1/fs`` or longer than the record allows, too few samples, bad
+        ``noise_type``/``confidence``/``data_type``.
 """
 
 
@@ -790,14 +849,14 @@ def oadev_from_sums(fs: float, m: Any, sumsq: Any, count: Any, *, n_samples: int
     var = s2 / (2.0 * tau[:, None] ** 2 * cnt[:, None])
     if alpha is not None:
         al = _alpha_array(alpha, mi.size, s2.shape[1], 2)
-        edf = _edf_table("oadev", al, mi, n_phase)
+        edf = _edf_table("oadev", al, mi, n_phase, True)
     elif ident is None:
         raise ValueError("oadev_from_sums needs the identification sums (ident=) or a noise "
                          "type (alpha=)")
     else:
         if ident.pm.shape[1] != s2.shape[1]:
             raise ValueError(f"ident has {ident.pm.shape[1]} columns, sumsq {s2.shape[1]}")
-        al, edf = noise_ident.identify(_kind_edf("oadev", n_phase), ident, cnt, mi)
+        al, edf = noise_ident.identify(_kind_edf("oadev", n_phase, True), ident, cnt, mi)
     dev = np.sqrt(var)
     lo, hi = confidence_bounds(dev, edf, conf)
     if one_d:

@@ -149,7 +149,8 @@ def _sz0_sq(f: float, alpha: int, d: int) -> float:
     return float(_sz(np.zeros(1), f, alpha, d)[0]) ** 2
 
 
-def greenhall_edf(alpha: int, d: int, m: int, F: float, S: float, N: int) -> float:
+def greenhall_edf(alpha: int, d: int, m: int, F: float, S: float, N: int, *,
+                  sampled: bool = False) -> float:
     """Equivalent degrees of freedom of a finite-difference stability variance.
 
     C. A. Greenhall and W. J. Riley, "Uncertainty of stability variances based on finite
@@ -174,6 +175,14 @@ def greenhall_edf(alpha: int, d: int, m: int, F: float, S: float, N: int) -> flo
         Greenhall's definition (used here) is stride = tau / S.
     N : int
         Number of phase points.
+    sampled : bool
+        The phase points are exact samples of the integrated rate (rate data: an IMU's
+        angle, the phase of frequency counts).  For frequency noise (alpha <= 0) the
+        point-sampled model (Greenhall's F' = infinity) is then used at every m.  Greenhall's
+        algorithm, as Stable32 and allantools run it, models the unmodified variances' phase
+        as averaged over tau0 (F' = F = m) wherever m (d + 1) <= 100: on white-rate samples
+        that gives 3205 instead of the exact 2730 degrees of freedom at m = 1 of 4096
+        samples (-8 % on the band's width); the two agree within 1 % from m = 8.
 
     Returns
     -------
@@ -218,7 +227,7 @@ def greenhall_edf(alpha: int, d: int, m: int, F: float, S: float, N: int) -> flo
         return 1.0 / inv
     if alpha <= 0:
         if j <= _J_MAX:
-            fp = float(m) if m * (d + 1) <= _J_MAX else math.inf
+            fp = float(m) if m * (d + 1) <= _J_MAX and not sampled else math.inf
             inv = _basic_sum(j, big_m, S, fp, alpha, d) / (
                 _sz0_sq(fp, alpha, d) * big_m)
         elif r > d + 1:
@@ -253,14 +262,15 @@ def greenhall_edf(alpha: int, d: int, m: int, F: float, S: float, N: int) -> flo
     return big_m / acc
 
 
-def _edf_for(kind: str, alpha: int, m: int, n_phase: int) -> float:
+def _edf_for(kind: str, alpha: int, m: int, n_phase: int, sampled: bool = False) -> float:
     d, overlapping, modified = KIND_INFO[kind]
     f = 1 if modified else m
     s = m if overlapping else 1
-    return greenhall_edf(alpha, d, m, f, s, n_phase)
+    return greenhall_edf(alpha, d, m, f, s, n_phase, sampled=sampled)
 
 
-def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
+def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int,
+              sampled: bool = False) -> np.ndarray:
     """:func:`greenhall_edf` of one noise type at many averaging factors ``m`` (k,), the same
     numbers (the tests compare them): the branches with a closed form (Greenhall's Tables
     1-3, and alpha = 2) are evaluated on arrays, the "few degrees of freedom" branch
@@ -268,7 +278,7 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
     only the ``J <= 100`` branch (the shortest m) goes through the scalar function."""
     d, overlapping, modified = KIND_INFO[kind]
     if m.size:
-        _edf_for(kind, alpha, int(m[0]), n_phase)  # the scalar function's argument checks
+        _edf_for(kind, alpha, int(m[0]), n_phase, sampled)  # the scalar function's checks
     mf = m.astype(np.float64)
     f_arr = np.ones_like(mf) if modified else mf
     s_arr = mf if overlapping else np.ones_like(mf)
@@ -292,7 +302,7 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
     few = ~small & ~closed
     # m = 1 of a modified kind is the unmodified variance: J <= 100 there, the scalar branch
     for i in np.flatnonzero(small).tolist():
-        out[i] = _edf_for(kind, alpha, int(m[i]), n_phase)
+        out[i] = _edf_for(kind, alpha, int(m[i]), n_phase, sampled)
     if np.any(closed):
         rc = r[closed]
         if modified:
@@ -334,19 +344,21 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int) -> np.ndarray:
     return out
 
 
-def _kind_edf(kind: str, n_phase: int) -> Callable[[int, np.ndarray], np.ndarray]:
+def _kind_edf(kind: str, n_phase: int,
+              sampled: bool = False) -> Callable[[int, np.ndarray], np.ndarray]:
     """``f(alpha, m) -> edf (k,)`` of ``kind`` on ``n_phase`` points, for
     :func:`allan_ros.noise_ident.identify` (which cannot import this module)."""
-    return lambda alpha, m: _edf_many(kind, int(alpha), np.asarray(m), n_phase)
+    return lambda alpha, m: _edf_many(kind, int(alpha), np.asarray(m), n_phase, sampled)
 
 
-def _edf_table(kind: str, alpha: np.ndarray, m: np.ndarray, n_phase: int) -> np.ndarray:
+def _edf_table(kind: str, alpha: np.ndarray, m: np.ndarray, n_phase: int,
+               sampled: bool = False) -> np.ndarray:
     """EDF (k, c) for the noise types ``alpha`` (k, c) at the averaging factors ``m`` (k,)."""
     out = np.empty(alpha.shape, dtype=np.float64)
     a_int = alpha.astype(np.int64)
     for a in np.unique(a_int).tolist():
         rows = np.flatnonzero((a_int == a).any(axis=1))
-        vals = _edf_many(kind, int(a), m[rows], n_phase)
+        vals = _edf_many(kind, int(a), m[rows], n_phase, sampled)
         for jcol in range(alpha.shape[1]):
             hit = a_int[rows, jcol] == a
             out[rows[hit], jcol] = vals[hit]

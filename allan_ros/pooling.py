@@ -145,7 +145,8 @@ class AllanAccumulator:
     -----
     Besides the Allan sums it accumulates the noise-identification sums
     (:class:`allan_ros.noise_ident.IdentSums`: lag-m and lag-m/2 products of the same second
-    differences, over the same pairs as :func:`allan_ros.noise_ident.ident_sums` of a window).
+    differences and their R(n) runs, over the same pairs and runs as
+    :func:`allan_ros.noise_ident.ident_sums` of a window).
 
     Memory is bounded by the largest averaging factor, not by the run length: one float64 angle
     buffer of ``3 m_max + max(3 m_max // 4, 4096)`` rows x ``columns`` (see
@@ -170,6 +171,10 @@ class AllanAccumulator:
         self._count = np.zeros(k, dtype=np.int64)
         self._half = self.m // 2
         self._id = IdentSums.zeros(self.m, self.columns)
+        # partial sums of the open R(n) run (IdentSums: disjoint runs of m second differences
+        # from the window's first) and of its squares, per m and column; restarted with every
+        # window
+        self._run = np.zeros((k, 2 * self.columns))
         self.n_samples = 0
         self.windows = 0
         self._pos = 0        # next free row of the buffer
@@ -181,7 +186,8 @@ class AllanAccumulator:
     def nbytes(self) -> int:
         """Bytes held by the accumulator's arrays (constant after construction)."""
         return int(self._buf.nbytes + self._sum.nbytes + self._comp.nbytes
-                   + self._count.nbytes + 4 * self._id.pm.nbytes + 2 * self._id.km.nbytes)
+                   + self._count.nbytes + 6 * self._id.pm.nbytes + 3 * self._id.km.nbytes
+                   + self._run.nbytes)
 
     @property
     def window_open(self) -> bool:
@@ -234,6 +240,7 @@ class AllanAccumulator:
             raise ValueError("values must be finite (reject NaN/inf samples before add())")
         if self._wlen == 0:
             self._ref = v.mean(axis=0)
+            self._run[:] = 0.0
             self._buf[0] = 0.0
             self._pos = 1
             self._wlen = 1
@@ -292,6 +299,10 @@ class AllanAccumulator:
                 ok = jw >= 3 * m[:, None]
                 dl = x1 - 2.0 * x2 + buf[np.maximum(lag2 - m[:, None], 0)]
                 self._add_pairs(kk, ok, d, d2, dl, ids.pm, ids.qm, ids.km)
+                # disjoint runs of m terms from the window's first: a run ends at term index
+                # jw - 2m = m - 1 (mod m); the running sums restart there
+                self._add_runs(kk, valid & ((jw - 2 * m[:, None]) % m[:, None] == m[:, None] - 1)
+                               & (m[:, None] >= 2), d, d2)
                 # lag h = m // 2 (none for m = 1)
                 h = self._half[:kk, None]
                 ok = (h >= 1) & (jw >= self._two_m[:kk, None] + h)
@@ -307,6 +318,9 @@ class AllanAccumulator:
                     d = buf[s0:s1] - 2.0 * buf[s0 - mj:s1 - mj] + buf[s0 - 2 * mj:s1 - 2 * mj]
                     part[j] = np.einsum("ij,ij->j", d, d)
                     cnt[j] = b - start
+                    # disjoint runs of m terms (see the gathered branch)
+                    ends = ((np.arange(start, b) + p0 - 2 * mj) % mj == mj - 1) & (mj >= 2)
+                    self._add_runs_one(j, ends, d, d * d)
                     for lag, p, q, c in self._id_targets(kk):
                         lj = int(lag[j])
                         first = max(0, 2 * mj + lj - p0)
@@ -341,6 +355,55 @@ class AllanAccumulator:
         q[:kk] += 0.5 * (np.einsum("kb,kbc->kc", ok.astype(np.float64), d2)
                          + np.einsum("kbc,kbc->kc", dl, dl))
         c[:kk] += ok.sum(axis=1)
+
+    def _add_runs(self, kk: int, ends: np.ndarray, d: np.ndarray, d2: np.ndarray) -> None:
+        """Add the disjoint runs of the first kk factors that end in a gathered batch
+        (``ends`` (kk, b); ``d``, ``d2`` (kk, b, columns): the masked terms and squares) to the
+        R(n) sums, and carry the open runs' partial sums to the next batch."""
+        c = self.columns
+        b = d.shape[1]
+        cz = np.zeros((kk, b + 1, 2 * c))     # running sums of the terms and their squares
+        np.cumsum(d, axis=1, out=cz[:, 1:, :c])
+        np.cumsum(d2, axis=1, out=cz[:, 1:, c:])
+        state = self._run[:kk]
+        k_end, p_end = np.nonzero(ends)        # a few: one run per m samples
+        if k_end.size:
+            start = p_end + 1 - self.m[k_end]  # the run ending at p starts at p + 1 - m
+            run = cz[k_end, p_end + 1] - cz[k_end, np.maximum(start, 0)]
+            run += (start < 0)[:, None] * state[k_end]   # ... its earlier part carried over
+            ids = self._id
+            # np.nonzero is row-major: each factor's ends are one contiguous, ordered segment
+            first = np.flatnonzero(np.r_[True, k_end[1:] != k_end[:-1]])
+            rows_e = k_end[first]
+            ids.pn[rows_e] += np.add.reduceat(run[:, :c] * run[:, :c], first, axis=0)
+            ids.qn[rows_e] += np.add.reduceat(run[:, c:], first, axis=0)
+            ids.kn[rows_e] += np.diff(np.r_[first, k_end.size])
+            last = np.full(kk, -1)
+            last[rows_e] = p_end[np.r_[first[1:], k_end.size] - 1]
+        else:
+            last = np.full(kk, -1)
+        # the open run after the batch: from the last end, or the carried part plus the batch
+        rows = np.arange(kk)
+        state[:] = cz[rows, b] - cz[rows, last + 1] + (last < 0)[:, None] * state
+
+    def _add_runs_one(self, j: int, ends: np.ndarray, d: np.ndarray, d2: np.ndarray) -> None:
+        """:meth:`_add_runs` for factor ``j`` over a slice (``d``, ``d2`` (b', columns))."""
+        c = self.columns
+        b = d.shape[0]
+        mj = int(self.m[j])
+        cz = np.zeros((b + 1, 2 * c))
+        np.cumsum(d, axis=0, out=cz[1:, :c])
+        np.cumsum(d2, axis=0, out=cz[1:, c:])
+        p = np.flatnonzero(ends)
+        if p.size:
+            st = p + 1 - mj
+            run = cz[p + 1] - cz[np.maximum(st, 0)] + (st < 0)[:, None] * self._run[j]
+            self._id.pn[j] += np.einsum("bc,bc->c", run[:, :c], run[:, :c])
+            self._id.qn[j] += run[:, c:].sum(axis=0)
+            self._id.kn[j] += int(p.size)
+            self._run[j] = cz[b] - cz[p[-1] + 1]
+        else:
+            self._run[j] = self._run[j] + cz[b]
 
     def _id_targets(self, kk: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray,
                                                   np.ndarray]]:

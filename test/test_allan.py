@@ -7,6 +7,7 @@ checked against; the published reference values are in test_allan_reference.py.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -217,6 +218,14 @@ def test_against_allantools(kind: str, taus: str, data_type: str) -> None:
     a_tau, a_dev, _err, a_n = getattr(at, kind)(
         data, fs, data_type="freq" if data_type == "rate" else "phase",
         taus=tspec)
+    if taus == "explicit":
+        # ours: one row per requested time (10.0 and 10.1 s both give m = 40); allantools
+        # merges them and drops 55 s where the kind has no two terms
+        rows = np.unique(r.m, return_index=True)[1]
+        assert r.tau_requested is not None and r.tau_requested.tolist() == tspec.tolist()
+        r = dataclasses.replace(r, tau=r.tau[rows], n=r.n[rows], dev=r.dev[rows])
+    else:
+        assert r.tau_requested is None
     np.testing.assert_allclose(r.tau, a_tau, rtol=1e-15)
     np.testing.assert_array_equal(r.n, a_n.astype(np.int64))
     np.testing.assert_allclose(r.dev, a_dev, rtol=1e-9)
@@ -355,6 +364,15 @@ def test_noise_type_argument_forms() -> None:
     np.testing.assert_array_equal(r_int.edf, r_k.edf)
     np.testing.assert_array_equal(r_int.edf, r_kc.edf)
     for m, e in zip(r_int.m.tolist(), r_int.edf[:, 0].tolist()):
+        # rate data: the point-sampled model at every m (allantools' from m (d+1) > 100 on)
+        assert e == pytest.approx(allan.greenhall_edf(-1, 2, m, m, m, 3001, sampled=True),
+                                  rel=1e-12)
+        if m * 3 > 100:
+            assert e == pytest.approx(_at_edf(-1, 2, m, 3001, True, False), rel=1e-12)
+    # phase data keep Greenhall's tau0-averaged phase (Stable32, allantools) at every m
+    x = np.vstack([np.zeros((1, 2)), np.cumsum(y - y.mean(axis=0), axis=0)])
+    r_ph = allan.oadev(x, 1.0, noise_type=-1, data_type="phase")
+    for m, e in zip(r_ph.m.tolist(), r_ph.edf[:, 0].tolist()):
         assert e == pytest.approx(_at_edf(-1, 2, m, 3001, True, False), rel=1e-12)
     # Hadamard accepts alpha down to -4, the Allan family only to -2
     allan.ohdev(y, 1.0, noise_type=-4)
@@ -390,6 +408,43 @@ def test_tau_grid_conventions() -> None:
     g = allan.tau_grid(1000, 10.0, [0.1, 0.12, 0.26, 0.3, 1.0, 1e6])
     assert g.tolist() == [1, 3, 10]
     assert allan.tau_grid(1000, 10.0, 0.5).tolist() == [5]
+
+
+def test_explicit_taus_are_reported_as_requested() -> None:
+    y = np.random.default_rng(3).standard_normal((1000, 2))
+    req = [1.0, 0.1, 0.14, 1.0, 0.26]
+    r = allan.oadev(y, 10.0, taus=req, noise_type=[0, 2, 0, -1, 1])
+    # one row per request, in its order, the used time beside the asked one
+    assert r.m.tolist() == [10, 1, 1, 10, 3]
+    assert r.tau_requested is not None and r.tau_requested.tolist() == req
+    np.testing.assert_allclose(r.tau, [1.0, 0.1, 0.1, 1.0, 0.3])
+    # a per-tau noise_type lines up with the request
+    assert r.alpha[:, 0].tolist() == [0, 2, 0, -1, 1]
+    assert r.dev[0].tolist() == r.dev[3].tolist() and r.dev[1].tolist() == r.dev[2].tolist()
+    assert r.edf[0, 0] != r.edf[3, 0]               # same estimate, different noise types
+    g = allan.oadev(y, 10.0, taus="all")
+    np.testing.assert_allclose(r.dev[[1, 4, 0]], g.dev[[0, 2, 9]], rtol=1e-12)
+    # identified types and bands are those of the same factors on a grid
+    a = allan.oadev(y, 10.0, taus=[0.3, 0.1, 0.3])
+    b = allan.oadev(y, 10.0, taus=[0.1, 0.3])
+    np.testing.assert_array_equal(a.edf, b.edf[[1, 0, 1]])
+    # never silently dropped: too long is an error naming the time
+    with pytest.raises(ValueError, match=r"tau \[1000.0\] s longer than the largest valid"):
+        allan.oadev(y, 10.0, taus=[1.0, 1000.0])
+    with pytest.raises(ValueError, match="shorter than the sample interval"):
+        allan.oadev(y, 10.0, taus=[0.01])
+
+
+def test_freq_is_rate_data() -> None:
+    y = np.random.default_rng(4).standard_normal(500)
+    for fn_ in (allan.oadev, allan.mdev, allan.hdev):
+        a, b = fn_(y, 2.0, data_type="freq"), fn_(y, 2.0, data_type="rate")
+        np.testing.assert_array_equal(a.dev, b.dev)
+        np.testing.assert_array_equal(a.lo, b.lo)
+    assert allan.tau_grid(500, 2.0, "octave", data_type="freq").tolist() == [
+        1, 2, 4, 8, 16, 32, 64, 128]
+    with pytest.raises(ValueError, match="'rate', 'freq' or 'phase'"):
+        allan.oadev(y, 2.0, data_type="frequency")
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -463,10 +518,10 @@ def test_oadev_from_sums_given_alpha_and_errors() -> None:
         np.testing.assert_allclose(r.var, avar, rtol=1e-12)
         assert np.all(r.alpha == alpha)
         for i, mm in enumerate(m.tolist()):
-            e = allan.greenhall_edf(alpha, 2, mm, mm, mm, 100_001)
+            e = allan.greenhall_edf(alpha, 2, mm, mm, mm, 100_001, sampled=True)
             assert r.edf[i] == pytest.approx(e, rel=1e-12), (mu, mm)
     one = allan.oadev_from_sums(fs, [4], [8.0], [10], n_samples=100, alpha=0)
-    assert one.edf[0] == pytest.approx(allan.greenhall_edf(0, 2, 4, 4, 4, 101))
+    assert one.edf[0] == pytest.approx(allan.greenhall_edf(0, 2, 4, 4, 4, 101, sampled=True))
     # no identification sums and no type: refused, never a guessed type
     with pytest.raises(ValueError, match="ident"):
         allan.oadev_from_sums(fs, m, np.ones(10), count, n_samples=100_000)
@@ -538,7 +593,7 @@ def test_bad_arguments(kind: str) -> None:
     with pytest.raises(ValueError, match="too few samples"):
         f(y[:2], 1.0)
     with pytest.raises(ValueError, match="data_type"):
-        f(y, 1.0, data_type="freq")
+        f(y, 1.0, data_type="frequency")
     with pytest.raises(ValueError, match="confidence"):
         f(y, 1.0, confidence=1.0)
     with pytest.raises(ValueError, match="NaN"):
@@ -547,7 +602,7 @@ def test_bad_arguments(kind: str) -> None:
         f(np.zeros((10, 2, 2)), 1.0)
     with pytest.raises(ValueError, match="axis"):
         f(y, 1.0, axis=1)
-    with pytest.raises(ValueError, match="no valid averaging time"):
+    with pytest.raises(ValueError, match="longer than the largest valid tau"):
         f(y, 1.0, taus=[1e6])
     with pytest.raises(ValueError, match="points per decade"):
         f(y, 1.0, taus=0)

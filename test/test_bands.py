@@ -1,11 +1,13 @@
 """Confidence bands that cover as stated: seeded Monte Carlo over power-law noise.
 
-The records are made by FFT spectral shaping of white noise (rate PSD ~ f^alpha, true 1/f for
-flicker), cut from a 4x longer circular record, so the expected Allan variance of the process
-is known exactly from its discrete spectrum (:func:`true_avar`); the generator is checked
-against that first. Then, at every octave tau *including the last three*, the 68.3 % band of
+The records are made by FFT spectral shaping of white noise (``power_law.py``: rate PSD
+|2 sin(pi f)|^alpha, true 1/f for flicker), cut from a 4x longer circular record, so the
+expected Allan variance of the process is known exactly from its discrete spectrum
+(:func:`power_law.true_avar`); the generator is checked against that first. Then, at every
+octave tau *including the last three*, the 68.3 % band of
 ``allan.oadev`` and of the pooled pipeline (two windows) must contain the true deviation in
-60-76 % of the records. CI runs 200 records per case; ``-m slow`` (ALLAN_ROS_SLOW=1) 1000.
+60-76 % of the records (the test allows for the Monte-Carlo noise, see ``_check``). CI runs
+200 records per case; ``-m slow`` (ALLAN_ROS_SLOW=1) 2000.
 """
 
 from __future__ import annotations
@@ -14,42 +16,13 @@ import os
 
 import numpy as np
 import pytest
+from power_law import phase, power_law, true_avar
 
 from allan_ros import allan, noise_ident
 from allan_ros.pooling import pooled_oavar
 
 SLOW = os.environ.get("ALLAN_ROS_SLOW") == "1"
 N = 4096
-
-
-def power_law(alpha: float, n: int, reps: int, rng: np.random.Generator,
-              over: int = 4) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, int]]:
-    """``reps`` records (n, reps) of rate noise with PSD ~ f^alpha, and their spectrum."""
-    length = over * n
-    f = np.fft.rfftfreq(length)
-    h = np.zeros_like(f)
-    h[1:] = f[1:] ** (alpha / 2.0)
-    w = rng.standard_normal((reps, length))
-    y = np.fft.irfft(np.fft.rfft(w, axis=1) * h, n=length, axis=1)[:, :n].T
-    return np.ascontiguousarray(y), (f, h, length)
-
-
-def true_avar(spec: tuple[np.ndarray, np.ndarray, int], m: np.ndarray) -> np.ndarray:
-    """Expected AVAR (tau0 = 1) of the circular process at factors m, from its spectrum."""
-    f, h, length = spec
-    wts = np.full(f.size, 2.0)
-    wts[0] = 1.0
-    if length % 2 == 0:
-        wts[-1] = 1.0
-    p = wts * h**2 / length
-    s = np.sin(np.pi * f)
-    nz = s != 0
-    out = []
-    for mm in np.atleast_1d(m).tolist():
-        g2 = np.zeros_like(f)
-        g2[nz] = (2.0 * np.sin(np.pi * f[nz] * mm)) ** 4 / (2.0 * s[nz]) ** 2
-        out.append(float((p * g2).sum()) / (2.0 * mm**2))
-    return np.array(out)
 
 
 def imu_mix(n: int, reps: int, rng: np.random.Generator):
@@ -91,16 +64,24 @@ def test_identification_statistics_match_their_tables() -> None:
     m = np.array([16])
     for i, a in enumerate(noise_ident.ALPHAS):
         y, _ = power_law(a, N, 100, np.random.default_rng(200 + i))
-        x = np.vstack([np.zeros((1, y.shape[1])), np.cumsum(y - y.mean(axis=0), axis=0)])
-        s = noise_ident.ident_sums(x, m)
+        s = noise_ident.ident_sums(phase(y), m)
         rm = float(np.mean(s.pm / s.qm))
         rh = float(np.mean(s.ph / s.qh))
+        rn = float(np.log(np.mean(s.pn / (16 * s.qn))))
         assert rm == pytest.approx(noise_ident._MU["rm"][a][4], abs=0.015), a
         assert rh == pytest.approx(noise_ident._MU["rh"][a][4], abs=0.015), a
-    # white PM and white FM have exact values: -2/3, 0 and -1/2, 1/4
-    assert noise_ident._MU["rm"][2][-1] == pytest.approx(-2 / 3, abs=1e-3)
-    assert noise_ident._MU["rh"][2][-1] == pytest.approx(0.0, abs=1e-3)
-    assert noise_ident._MU["rm"][0][-1] == -0.5 and noise_ident._MU["rh"][0][-1] == 0.25
+        assert rn == pytest.approx(noise_ident._MU["rn"][a][4], abs=0.03), a
+    # white PM and white FM have exact values at every m (the weights of the differences):
+    # r_m -2/3 and -1/2, r_h 0 and 1/4, R(n) 1/m and (for large m) 1/2
+    lm = np.array(noise_ident._LOG2M)
+    mu = noise_ident._MU
+    np.testing.assert_allclose(mu["rm"][2], -2 / 3, atol=0.01)
+    np.testing.assert_allclose(mu["rm"][0], -0.5, atol=0.01)
+    np.testing.assert_allclose(mu["rh"][2][1:], 0.0, atol=0.01)
+    np.testing.assert_allclose(mu["rh"][0][1:], 0.25, atol=0.01)
+    np.testing.assert_allclose(mu["rn"][2], -lm * np.log(2.0), atol=0.01)
+    # (R(n) of white FM tends to 1/2: a Monte-Carlo entry, to its noise)
+    np.testing.assert_allclose(mu["rn"][0][-3:], np.log(0.5), atol=0.03)
 
 
 def _coverage(case: str, reps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -114,27 +95,32 @@ def _coverage(case: str, reps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return cov_one, cov_pool
 
 
-def _check(case: str, cov: np.ndarray) -> None:
-    # never too narrow: >= 60 % at every tau (the defect this guards against is a band
-    # narrower than the error). The target upper limit is 76 %; what the rule reaches today
-    # is pinned here: 82 % for white/flicker/random-walk rate noise (the widest plausible
-    # type at the last taus), 90 % for white and flicker phase noise, which the statistics
-    # tell apart only at short taus (known gap, see the README's band section).
-    hi = 0.90 if CASES[case] in (2, 1) else 0.82
-    assert np.all((cov >= 0.60) & (cov <= hi)), (case, np.round(cov, 2).tolist())
+def _check(case: str, cov: np.ndarray, reps: int) -> None:
+    # The claim: the band's true coverage lies in 60-76 % at every tau.  Tested as a binomial
+    # test per cell at 0.1 % (3.1 standard errors of a 68 % coverage on ``reps`` records), so
+    # a seed cannot fail a true claim and a band too narrow or too wide by more than the
+    # Monte-Carlo noise fails: 200 records in CI catch gross errors (the carried-over types
+    # of the old rule gave 15 %), the 2000 of the slow run pin the range to +-3 %.
+    se = 3.1 * np.sqrt(0.683 * 0.317 / reps)
+    hi = np.full(cov.shape, 0.76 + se)
+    # the longest tau (m = N/4, two independent terms for frequency noise) is the one cell
+    # where the statistics cannot tell the types apart: the widest plausible band is taken
+    # and over-covers (86 % for flicker PM, 77 % for white FM over 2000 records; README)
+    hi[-1] = 0.90 + se
+    assert np.all((cov >= 0.60 - se) & (cov <= hi)), (case, np.round(cov, 3).tolist())
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_band_coverage(case: str) -> None:
     one, pooled = _coverage(case, 200, seed=1000 + list(CASES).index(case))
-    _check(case, one)
-    _check(case, pooled)
+    _check(case, one, 200)
+    _check(case, pooled, 200)
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not SLOW, reason="long Monte Carlo: ALLAN_ROS_SLOW=1")
 @pytest.mark.parametrize("case", list(CASES))
 def test_band_coverage_long(case: str) -> None:
-    one, pooled = _coverage(case, 1000, seed=2000 + list(CASES).index(case))
-    _check(case, one)
-    _check(case, pooled)
+    one, pooled = _coverage(case, 2000, seed=2000 + list(CASES).index(case))
+    _check(case, one, 2000)
+    _check(case, pooled, 2000)

@@ -17,7 +17,7 @@ def test_ruff_clean() -> None:
     ruff = shutil.which("ruff") or str(Path(sys.executable).parent / "ruff")
     if not Path(ruff).exists():
         pytest.skip("ruff is not installed (pip install '.[test]')")
-    dirs = [d for d in ("allan_ros", "test", "bench") if (ROOT / d).is_dir()]
+    dirs = [d for d in ("allan_ros", "test", "bench", "tools") if (ROOT / d).is_dir()]
     out = subprocess.run([ruff, "check", *dirs], cwd=ROOT,
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
@@ -70,7 +70,7 @@ CORE = ["allan_ros/allan.py", "allan_ros/fast.py", "allan_ros/noise_model.py",
         "allan_ros/noise_ident.py", "allan_ros/edf.py", "allan_ros/synth.py",
         "allan_ros/analysis.py", "allan_ros/report.py", "allan_ros/plot.py",
         "allan_ros/samples.py", "allan_ros/io", "allan_ros/lsm9ds1", "allan_ros/cli.py",
-        "allan_ros/progress.py"]
+        "allan_ros/progress.py", "tools/calibrate_noise_ident.py"]
 
 
 def test_mypy_core() -> None:

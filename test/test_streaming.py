@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from curve_helpers import assert_same_curve
 
-from allan_ros import allan
+from allan_ros import allan, noise_ident
 from allan_ros.pooling import AllanAccumulator, accumulator_bytes, m_grid, pooled_oavar
 from allan_ros.samples import ImuSamples
 from allan_ros.segments import DetectorConfig, static_segments
@@ -155,6 +155,18 @@ def test_several_windows_equal_pooled_offline_sums() -> None:
     # and so does the result: the same curve, band and noise types
     assert_same_curve(acc.result(), pooled.result(fs, m))
     assert acc.windows == len(segments)
+    # the identification sums, field by field (pairs, runs, counts), equal the offline ones
+    ref = noise_ident.IdentSums.zeros(m, 3)
+    for a, b in segments:
+        ref = ref + noise_ident.ident_sums(phase(y[a:b], fs), m)
+    for f in noise_ident._FIELDS:
+        got, want = getattr(acc._id, f), getattr(ref, f)
+        if f.startswith("k"):
+            assert np.array_equal(got, want), f
+        else:
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max(),
+                                       err_msg=f)
+    assert ref.kn[m == 1000].item() > 0 and ref.pn.any()
 
 
 def test_pooled_oavar_single_window_and_1d() -> None:
