@@ -26,7 +26,8 @@ import numpy as np
 
 from allan_ros import __version__
 from allan_ros.allan import AllanResult, tau_grid
-from allan_ros.noise_model import axis_fit_to_dict, discrete_time, fit_result, kalibr_block
+from allan_ros.noise_model import fit_result
+from allan_ros.noise_outputs import axis_fit_to_dict, discrete_time, kalibr_block
 from allan_ros.pooling import pooled_oavar
 from allan_ros.report import SCHEMA_VERSION
 from allan_ros.samples import ImuSamples

@@ -402,8 +402,14 @@ def summary_row(report: Mapping[str, Any], display: str, topic: str) -> dict[str
     row["gyro_K [rad/s^2/sqrt(Hz)]"] = kal.get("gyroscope_random_walk")
     row["accel_N [m/s^2/sqrt(Hz)]"] = kal.get("accelerometer_noise_density")
     row["accel_K [m/s^3/sqrt(Hz)]"] = kal.get("accelerometer_random_walk")
+    from allan_ros.report import fit_misfits
+
     lost = report.get("input", {}).get("lost") or []
-    row["status"] = f"partial: {len(lost)} lost-data note(s)" if lost else "ok"
+    misfit = fit_misfits(report)
+    status = [f"partial: {len(lost)} lost-data note(s)"] if lost else []
+    if misfit:
+        status.append("misfit: " + ", ".join(m.split(":")[0] for m in misfit))
+    row["status"] = "; ".join(status) or "ok"
     return row
 
 

@@ -41,21 +41,29 @@ noise. These were measured by Monte Carlo of overlapping AVAR on half-octave gri
 records of 2^15 samples per noise type); the coverage test in ``test/test_noise_model.py``
 checks the resulting intervals on independent synthetic records.
 
-Intervals are profile-likelihood intervals of each ``c_j`` (the other four refitted, all
-``>= 0``) at the threshold ``kappa_j chi2_1(level)`` (1.0 for 68.3 %, 3.84 for 95 %) on the
-deviance, mapped to the coefficient by the square root. They are asymmetric where the data
-say so and stay inside ``c >= 0`` (a term at the boundary gets lower bound 0).
+The model and its intervals. N, B and K are always in the model (they are what an IMU has);
+Q and R enter only where the data demand them: the likelihood-ratio statistic of their
+absence, ``(D(c_j = 0) - D_min) / kappa_j``, must reach ``chi2_1(0.99) = 6.63`` (they trade off
+against N and K on the few points at the ends of the curve and are the rarer terms in a
+static record). Intervals are profile-likelihood intervals of each ``c_j`` with **all the
+model's other terms refitted** (``>= 0``) at every profile point, at the threshold
+``kappa_j chi2_1(level)`` (1.0 for 68.3 %, 3.84 for 95 %) on the deviance, mapped to the
+coefficient by the square root: no term is dropped to sharpen another one's interval (the old
+backward elimination let K's interval pretend B was zero, and covered the truth on half the
+axes). They are asymmetric where the data say so and stay inside ``c >= 0``.
 
-Identifiability (which terms the data support): backward elimination from the full model.
-While some term's likelihood-ratio statistic ``(D(c_j=0) - D_min) / kappa_j`` is below
-``chi2_1(0.95) = 3.84`` (``chi2_1(0.99) = 6.63`` for R and Q), one such term is removed (fixed
-at 0) and the model refitted: the rate ramp first, then quantization (they trade off against K
-and N on the few points at the ends of the curve, and are the rarer terms in a static record,
-so they must earn their place more clearly: a spurious Q biases N), otherwise the weakest. The
-terms left are *identifiable*; their intervals are profiles within that model. A term that is
-not identifiable is
-never reported as a silent zero: its ``value`` is its 95 % profile upper bound, ``method`` says
-so, and ``identifiable`` is False.
+Identifiability: a term is *identifiable* when its 95 % lower bound is above zero and the
+likelihood ratio against its absence reaches ``chi2_1(0.95)`` (``chi2_1(0.99)`` for Q and R).
+A term that is not identifiable is never reported as a silent zero: its ``value`` is its 95 %
+profile upper bound, ``method`` says so, and ``identifiable`` is False.
+
+Goodness of fit (:class:`GoodnessOfFit`, ``AxisFit.gof``, the report's ``fit`` block): the
+deviance of the ML fit against its distribution under the model, a Satterthwaite
+``s chi2(nu)`` from the correlation model above (:func:`_goodness`). When the p-value is below
+``MISFIT_P`` (0.01) the fit is a *misfit*: the curve is not the five-term model (a sensor's
+filter at short tau, a Gauss-Markov hump, a temperature drift ...), every interval threshold
+is multiplied by the quasi-likelihood scale ``deviance / dof``, and the CLI summary, the
+analyzer's diagnostics (WARN) and the plot say so.
 
 Cross-checks (classic slope read-offs, IEEE 952 Annex C / MATLAB ``allanvar`` example): on the
 ADEV curve, take the point whose local log-log slope is closest to the term's slope and read
@@ -73,14 +81,14 @@ at its 95 % upper bound), scaled by the ratio of the profile half-width to the F
 the present record, and solved for 0.1 in ``s``. None when more than 1e4 times the record would
 be needed or the record length is unknown.
 
-Discrete-time values (:func:`discrete_time`): white-noise variance per sample ``N^2 fs``
-(the ``sensor_msgs/Imu`` covariance diagonal), bias random-walk variance per step ``K^2/fs``,
-and a first-order Gauss-Markov bias equivalent to B: a GM process of standard deviation
-``sigma`` and correlation time ``T`` has AVAR ``(2 sigma^2 T/tau)[1 - (T/2tau)(3 - 4e^{-tau/T}
-+ e^{-2tau/T})]`` with maximum ADEV ``0.6174 sigma`` (= ``0.4366 q_c sqrt(T)`` for the driving
+Discrete-time values (:func:`allan_ros.noise_outputs.discrete_time`): white-noise variance per
+sample ``N^2 fs`` (the ``sensor_msgs/Imu`` covariance diagonal), bias random-walk variance per step
+``K^2/fs``, and a first-order Gauss-Markov bias equivalent to B: a GM process of standard deviation
+``sigma`` and correlation time ``T`` has AVAR ``(2 sigma^2 T/tau)[1 - (T/2tau)(3 - 4e^{-tau/T} +
+e^{-2tau/T})]`` with maximum ADEV ``0.6174 sigma`` (= ``0.4366 q_c sqrt(T)`` for the driving
 density ``q_c = sigma sqrt(2/T)``) at ``tau = 1.893 T``. Matching that peak to the flicker floor
-``sqrt(2 ln2/pi) B = 0.6643 B`` at the tau of the fitted curve's minimum ``tau_b`` gives
-``sigma = 1.0760 B`` and ``T = tau_b / 1.893``.
+``sqrt(2 ln2/pi) B = 0.6643 B`` at the tau of the fitted curve's minimum ``tau_b`` gives ``sigma =
+1.0760 B`` and ``T = tau_b / 1.893``.
 
 Example
 -------
@@ -89,7 +97,8 @@ A 20-minute simulated gyro at 100 Hz, fitted and turned into a Kalibr block::
     python -c "
     from allan_ros.synth import NoiseSpec, generate
     from allan_ros.allan import oadev
-    from allan_ros.noise_model import fit_result, kalibr_block
+    from allan_ros.noise_model import fit_result
+    from allan_ros.noise_outputs import kalibr_block
     g = generate(NoiseSpec(white=2e-4, bias_instability=5e-5, random_walk=3e-6), 100.0,
                  120_000, seed=1)
     a = generate(NoiseSpec(white=2e-3, bias_instability=4e-4, random_walk=4e-5), 100.0,
@@ -120,15 +129,12 @@ __all__ = [
     "AxisFit",
     "fit_axis",
     "fit_result",
-    "kalibr_block",
-    "discrete_time",
-    "axis_fit_to_dict",
-    "datasheet_units",
     "model_avar",
     "approx_edf",
     "short_tau_slope",
     "slope_readoffs",
-    "advice_text",
+    "GoodnessOfFit",
+    "MISFIT_P",
 ]
 
 TERMS = ("quantization", "white_noise", "bias_instability", "random_walk", "rate_ramp")
@@ -159,11 +165,11 @@ KALIBR_COMMENTS: dict[str, str] = {
     "update_rate": "[Hz] IMU sample rate",
 }
 
-_G0 = 9.80665
-_DEG = 180.0 / math.pi
 _CHI2_68 = float(chi2.ppf(0.6827, 1))
 _CHI2_95 = float(chi2.ppf(0.95, 1))
 _CHI2_99 = float(chi2.ppf(0.99, 1))
+#: deviance threshold of the upper bound reported for a term that is not identified
+_CHI2_UPPER = float(chi2.ppf(0.999, 1))
 _GM_PEAK_ADEV = 0.6174  # max ADEV / sigma of a first-order Gauss-Markov process
 _GM_PEAK_TAU = 1.893  # tau of that maximum / T
 
@@ -208,7 +214,10 @@ class AxisFit:
         or more than 1e4 times the record).
     sensor, fs, n_samples, tau_b, deviance, points, kappa
         Sensor kind, sample rate [Hz], samples, tau [s] of the fitted ADEV minimum, final
-        deviance, number of curve points used, correlation inflation per term.
+        deviance, number of curve points used, interval inflation per term (correlation
+        times misfit scale).
+    gof : GoodnessOfFit or None
+        Goodness of fit (None when the curve had fewer than two usable points).
     """
 
     terms: dict[str, Term]
@@ -222,6 +231,7 @@ class AxisFit:
     deviance: float = float("nan")
     points: int = 0
     kappa: dict[str, float] = field(default_factory=dict)
+    gof: GoodnessOfFit | None = None
 
 
 # ----------------------------------------------------------------------------- basis / model
@@ -473,6 +483,74 @@ def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
     return out
 
 
+# ----------------------------------------------------------------------------- goodness of fit
+
+
+#: a fit whose deviance the model's own noise explains with probability below this is a misfit
+MISFIT_P = 0.01
+
+
+@dataclass(frozen=True)
+class GoodnessOfFit:
+    """How well the five-term model explains the curve (see :func:`_goodness`).
+
+    ``deviance`` of the ML fit; ``dof`` its expected value under the model (the curve points
+    less the fitted terms, corrected for the correlation of overlapping points: a
+    Satterthwaite chi-square ``scale * chi2(nu)``); ``chi2_per_dof = deviance / dof`` (about 1
+    for a fitting model); ``p_value`` of the deviance under that distribution; ``status``
+    ``'ok'`` or ``'misfit'`` (``p_value < MISFIT_P``); ``scale`` the quasi-likelihood factor
+    by which a misfit widens every interval (``chi2_per_dof``, else 1); ``tau_min_s``,
+    ``tau_max_s`` the range of the points fitted.
+    """
+
+    deviance: float
+    dof: float
+    chi2_per_dof: float
+    p_value: float
+    status: str
+    scale: float
+    tau_min_s: float
+    tau_max_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"deviance": _finite(self.deviance), "dof": _finite(self.dof),
+                "chi2_per_dof": _finite(self.chi2_per_dof), "p_value": _finite(self.p_value),
+                "status": self.status, "interval_scale": _finite(self.scale),
+                "tau_min_s": _finite(self.tau_min_s), "tau_max_s": _finite(self.tau_max_s)}
+
+
+def _goodness(t: np.ndarray, fitter: _Fitter, c_hat: np.ndarray, d_min: float, g: np.ndarray,
+              corr: np.ndarray) -> GoodnessOfFit:
+    """Goodness of fit of the ML curve.
+
+    The deviance is close to ``z' M z`` with ``z`` the standardised errors (correlation ``C``,
+    the module's model of overlapping points) and ``M`` the projection off the fitted terms'
+    columns of the whitened Jacobian ``G``. Its mean is ``tr(MC)`` and its variance
+    ``2 tr((MC)^2)``: it is matched to ``s chi2(nu)`` (Satterthwaite), ``s = tr((MC)^2) /
+    tr(MC)``, ``nu = tr(MC)^2 / tr((MC)^2)``. Independent points would give ``nu = k - p``.
+    """
+    k = t.size
+    cols = np.flatnonzero(c_hat > 0)
+    gg = g[:, cols]
+    if cols.size and k > cols.size:
+        proj = np.eye(k) - gg @ np.linalg.pinv(gg.T @ gg) @ gg.T
+    else:
+        proj = np.eye(k)
+    mc = proj @ corr
+    e1 = float(np.trace(mc))
+    e2 = float(np.trace(mc @ mc))
+    nan = float("nan")
+    tmin, tmax = float(t[0]), float(t[-1])
+    if not (e1 > 1e-9 and e2 > 0 and math.isfinite(d_min)):
+        return GoodnessOfFit(float(d_min), 0.0, nan, nan, "ok", 1.0, tmin, tmax)
+    s, nu = e2 / e1, e1 * e1 / e2
+    p = float(chi2.sf(d_min / s, nu))
+    ratio = float(d_min / e1)
+    misfit = p < MISFIT_P
+    return GoodnessOfFit(float(d_min), e1, ratio, p, "misfit" if misfit else "ok",
+                         max(1.0, ratio) if misfit else 1.0, tmin, tmax)
+
+
 # ----------------------------------------------------------------------------- read-offs
 
 
@@ -623,66 +701,79 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
         nu = nu_mix if edf is None else np.minimum(nu, nu_mix)
         fitter = _Fitter(t, a, nu)
         c_hat, d_min = fitter.fit(start=c_hat)
-    # backward elimination: drop the least supported term while the data do not reject its
-    # absence at 95 % (likelihood ratio / kappa < chi2_1(0.95)); never drop the last term
-    active = np.ones(5, dtype=bool)
-    while np.count_nonzero(active) > 1:
-        model = fitter.phi @ c_hat
-        mu = _local_slope(fitter.phi, c_hat)
-        corr = _corr_matrix(t, mu)
-        g = fitter.phi * (fitter.sw / model)[:, None]
-        scores = {}
-        for j in np.flatnonzero(active).tolist():
-            if c_hat[j] <= 0:
-                scores[int(j)] = 0.0
-                continue
-            sub = active.copy()
+    # The model: N, B and K always (they are what an IMU has, and a term dropped because it
+    # trades off against another would let the survivor's interval pretend it is zero); Q and
+    # R only where the data demand them (likelihood ratio / kappa >= chi2_1(0.99)): they
+    # trade off against N and K on the few points at the ends of the curve.
+    model_terms = np.ones(5, dtype=bool)
+    for j in (4, 0):
+        if not model_terms[j]:
+            continue
+        g0 = fitter.phi * (fitter.sw / (fitter.phi @ c_hat))[:, None]
+        corr0 = _corr_matrix(t, _local_slope(fitter.phi, c_hat))
+        if c_hat[j] > 0:
+            sub = model_terms.copy()
             sub[j] = False
             start = c_hat.copy()
             start[j] = 0.0
-            _, d_j = fitter.fit({int(j): 0.0}, start=start, free=sub)
-            scores[int(j)] = (d_j - d_min) / _kappa(g, corr, int(j), active)
-        weak = [k for k in scores if scores[k] < (_CHI2_99 if k in (0, 4) else _CHI2_95)]
-        if not weak:
-            break
-        # R and Q trade off against K and N on the few end points: drop them first
-        preferred = [k for k in (4, 0) if k in weak]
-        worst = preferred[0] if preferred else min(weak, key=lambda k: scores[k])
-        active[worst] = False
-        start = c_hat.copy()
-        start[worst] = 0.0
-        c_hat, d_min = fitter.fit({worst: 0.0}, start=start, free=active)
+            c_j, d_j = fitter.fit({j: 0.0}, start=start, free=sub)
+            lr = (d_j - d_min) / _kappa(g0, corr0, j, model_terms & (c_hat > 0))
+        else:
+            c_j, d_j, lr = c_hat, d_min, 0.0
+        if lr < _CHI2_99:
+            model_terms[j] = False
+            c_hat, d_min = c_j, d_j
+    # every term's interval and identifiability in that model: its other terms refitted
+    # (>= 0) at every profile point
+    active = model_terms & (c_hat > 0)
     model = fitter.phi @ c_hat
     mu = _local_slope(fitter.phi, c_hat)
     corr = _corr_matrix(t, mu)
     g = fitter.phi * (fitter.sw / model)[:, None]
+    gof = _goodness(t, fitter, c_hat, d_min, g, corr)
     terms: dict[str, Term] = {}
     kappas: dict[str, float] = {}
     for j, name in enumerate(TERMS):
-        kap = _kappa(g, corr, j, active)
+        kap = _kappa(g, corr, j, active) * gof.scale
         kappas[name] = kap
-        free = active.copy()
+        free = model_terms.copy()
         free[j] = False
-        (lo68, hi68), (lo95, hi95) = _profile_bounds(
-            fitter, j, c_hat, d_min, (kap * _CHI2_68, kap * _CHI2_95), free)
-        ident = bool(active[j]) and lo95 > 0.0
+        (lo68, hi68), (lo95, hi95), (_, hi_up) = _profile_bounds(
+            fitter, j, c_hat, d_min, (kap * _CHI2_68, kap * _CHI2_95, kap * _CHI2_UPPER), free)
+        if c_hat[j] > 0:
+            start = c_hat.copy()
+            start[j] = 0.0
+            lr = (fitter.fit({j: 0.0}, start=start, free=free)[1] - d_min) / kap
+        else:
+            lr = 0.0
+        # the likelihood ratio against the term's absence; Q and R must earn their place more
+        # clearly (they trade off against N and K on the few points at the curve's ends)
+        ident = bool(model_terms[j] and lr >= (_CHI2_99 if j in (0, 4) else _CHI2_95)
+                     and lo95 > 0.0)
+        infl = f"correlation inflation {kap / gof.scale:.2f}" + (
+            f", misfit scale {gof.scale:.2f}" if gof.scale > 1.0 else "")
         if ident:
             value = math.sqrt(c_hat[j])
-            method = ("chi-square ML fit (EDF-weighted NNLS); profile-likelihood bounds with "
-                      f"correlation inflation {kap:.2f}")
+            method = ("chi-square ML fit (EDF-weighted NNLS); profile-likelihood bounds "
+                      f"with the model's other terms free, {infl}")
         else:
+            # an axis whose term goes unidentified is one whose record ran low: the two-sided
+            # 95 % bound, chosen after that decision, covers the truth on too few of them (76 %
+            # for K of an accelerometer); the chi2_1(0.999) profile bound still covers >= 95 %
+            # of them (test/test_fit_coverage.py)
+            hi95 = hi_up
             value = math.sqrt(hi95)
-            method = ("not identifiable: value is the 95 % profile-likelihood upper bound "
-                      f"(correlation inflation {kap:.2f})")
+            method = ("not identifiable: value is the 95 % upper bound (profile likelihood "
+                      f"at chi2_1(0.999), the model's other terms free, {infl})")
         terms[name] = Term(name, value, math.sqrt(lo68), math.sqrt(hi68), math.sqrt(lo95),
-                           math.sqrt(hi95), units[name], bool(ident), method,
+                           math.sqrt(hi95), units[name], ident, method,
                            math.sqrt(c_hat[j]))
     tau_b = _tau_of_min(t, c_hat)
     advice = _record_advice(t, fitter, c_hat, terms, corr, fs, n_samples)
     return AxisFit(terms, readoffs, slope0, advice, sensor=sensor,
                    fs=None if fs is None else float(fs),
                    n_samples=None if n_samples is None else int(n_samples), tau_b=tau_b,
-                   deviance=float(d_min), points=int(t.size), kappa=kappas)
+                   deviance=float(d_min), points=int(t.size), kappa=kappas, gof=gof)
 
 
 def _tau_of_min(t: np.ndarray, c: np.ndarray) -> float:
@@ -776,216 +867,5 @@ def fit_result(result: Any, *, sensor: str = "gyro") -> list[AxisFit]:
                      fs=float(result.fs)) for i in range(var.shape[1])]
 
 
-# ----------------------------------------------------------------------------- outputs
-
-
-def _kalibr_value(fits: Sequence[AxisFit], name: str, mode: str) -> tuple[float, list[int]]:
-    vals, flagged = [], []
-    for i, f in enumerate(fits):
-        term = f.terms[name]
-        v = term.value if term.identifiable else term.hi95
-        if not term.identifiable:
-            flagged.append(i)
-        vals.append(v)
-    arr = np.asarray(vals, dtype=np.float64)
-    arr = arr[np.isfinite(arr) & (arr > 0)]
-    if arr.size == 0:
-        raise ValueError(f"no axis gives a finite, positive {name}: cannot write a Kalibr block")
-    return (float(np.max(arr)) if mode == "max" else float(np.mean(arr))), flagged
-
-
-def kalibr_block(gyro_fits: Sequence[AxisFit], accel_fits: Sequence[AxisFit], fs: float, *,
-                 rostopic: str = "/imu/data_raw", mode: str = "max") -> dict[str, Any]:
-    """Kalibr ``imu.yaml`` values (continuous-time densities, SI).
-
-    Parameters
-    ----------
-    gyro_fits, accel_fits : sequence of AxisFit
-        One per axis.
-    fs : float
-        IMU rate [Hz] (``update_rate``).
-    rostopic : str
-    mode : {'max', 'mean'}
-        Worst axis (default) or mean over axes.
-
-    Returns
-    -------
-    dict
-        ``accelerometer_noise_density`` [m/s^2/sqrt(Hz)], ``accelerometer_random_walk``
-        [m/s^3/sqrt(Hz)], ``gyroscope_noise_density`` [rad/s/sqrt(Hz)],
-        ``gyroscope_random_walk`` [rad/s^2/sqrt(Hz)], ``rostopic``, ``update_rate`` [Hz], and
-        ``notes``: a list of strings for the writer's comments (e.g. a random walk that is
-        only an upper bound). Comment strings per key: :data:`KALIBR_COMMENTS`. Values are
-        always > 0 (a term that is not identifiable contributes its 95 % upper bound);
-        ``ValueError`` when no axis gives a finite positive value.
-    """
-    if mode not in ("max", "mean"):
-        raise ValueError(f"mode must be 'max' or 'mean', got {mode!r}")
-    if not (math.isfinite(float(fs)) and float(fs) > 0):
-        raise ValueError(f"fs must be a positive finite number of Hz, got {fs!r}")
-    if not gyro_fits or not accel_fits:
-        raise ValueError("kalibr_block needs at least one gyro and one accel AxisFit")
-    out: dict[str, Any] = {}
-    notes: list[str] = []
-    axes = "xyz"
-    for key, fits, name in (
-        ("accelerometer_noise_density", accel_fits, "white_noise"),
-        ("accelerometer_random_walk", accel_fits, "random_walk"),
-        ("gyroscope_noise_density", gyro_fits, "white_noise"),
-        ("gyroscope_random_walk", gyro_fits, "random_walk"),
-    ):
-        v, flagged = _kalibr_value(fits, name, mode)
-        out[key] = v
-        if flagged:
-            ax = ", ".join(axes[i] if i < 3 else f"c{i}" for i in flagged)
-            adv = [fits[i].record_advice.get(name) for i in flagged]
-            more = [a for a in adv if a is not None]
-            tail = (f"; about {_hours(max(more))} more record for +-10 % at 68 %" if more
-                    else "")
-            notes.append(f"{key} uses the 95 % upper bound on axis {ax}: the record does not "
-                         f"identify the {name.replace('_', ' ')}{tail}")
-    out["rostopic"] = str(rostopic)
-    out["update_rate"] = float(fs)
-    out["notes"] = notes
-    return out
-
-
-def _hours(seconds: float) -> str:
-    if seconds < 120:
-        return f"{seconds:.0f} s"
-    if seconds < 7200:
-        return f"{seconds / 60:.0f} min"
-    return f"{seconds / 3600:.1f} h"
-
-
-def discrete_time(fit: AxisFit, fs: float) -> dict[str, Any]:
-    """Discrete-time noise values for a filter running at the sensor rate ``fs`` [Hz].
-
-    Returns a JSON-able dict: ``white_noise_variance_per_sample`` = N^2 fs [(rad/s)^2]
-    (``sensor_msgs/Imu`` covariance diagonal), ``white_noise_sigma_per_sample`` = N sqrt(fs),
-    ``bias_random_walk_variance_per_step`` = K^2/fs [(rad/s)^2], and the first-order
-    Gauss-Markov bias equivalent to B (``gauss_markov_sigma`` = B 0.6643/0.6174,
-    ``gauss_markov_tau_s`` = tau_b/1.893, ``gauss_markov_phi`` = exp(-1/(fs T)),
-    ``gauss_markov_variance_per_step`` = sigma^2 (1 - phi^2)); see the module docstring.
-    Each value's ``*_identifiable`` flag tells whether it rests on an upper bound.
-    """
-    if not (math.isfinite(float(fs)) and float(fs) > 0):
-        raise ValueError(f"fs must be a positive finite number of Hz, got {fs!r}")
-    fs = float(fs)
-    n = fit.terms["white_noise"]
-    k = fit.terms["random_walk"]
-    b = fit.terms["bias_instability"]
-    out: dict[str, Any] = {"fs_hz": fs}
-    out["white_noise_variance_per_sample"] = _finite(n.value**2 * fs)
-    out["white_noise_sigma_per_sample"] = _finite(n.value * math.sqrt(fs))
-    out["white_noise_identifiable"] = n.identifiable
-    out["bias_random_walk_variance_per_step"] = _finite(k.value**2 / fs)
-    out["bias_random_walk_identifiable"] = k.identifiable
-    sigma = b.value * math.sqrt(_FLOOR) / _GM_PEAK_ADEV
-    tau_b = fit.tau_b if fit.tau_b is not None else float("nan")
-    t_gm = tau_b / _GM_PEAK_TAU
-    out["gauss_markov_sigma"] = _finite(sigma)
-    out["gauss_markov_tau_s"] = _finite(t_gm)
-    if math.isfinite(t_gm) and t_gm > 0:
-        phi = math.exp(-1.0 / (fs * t_gm))
-        out["gauss_markov_phi"] = phi
-        out["gauss_markov_variance_per_step"] = _finite(sigma**2 * (1.0 - phi**2))
-        out["gauss_markov_driving_density"] = _finite(sigma * math.sqrt(2.0 / t_gm))
-    else:
-        out["gauss_markov_phi"] = None
-        out["gauss_markov_variance_per_step"] = None
-        out["gauss_markov_driving_density"] = None
-    out["gauss_markov_identifiable"] = b.identifiable
-    out["formulas"] = ("white: N^2 fs; bias random walk: K^2/fs; Gauss-Markov: sigma = "
-                       "0.6643 B / 0.6174, T = tau_min / 1.893, phi = exp(-1/(fs T))")
-    return out
-
-
 def _finite(v: float) -> float | None:
     return float(v) if v is not None and math.isfinite(v) else None
-
-
-def datasheet_units(fit: AxisFit, sensor: str | None = None) -> dict[str, dict[str, Any]]:
-    """The fitted values in datasheet units.
-
-    Gyro: N in deg/sqrt(h) and deg/s/sqrt(Hz), B in deg/h, K in (deg/h)/sqrt(h), Q in deg,
-    R in deg/h^2. Accel: N in ug/sqrt(Hz) and m/s/sqrt(h), B in ug, K in ug/sqrt(s) and
-    (m/s^2)/sqrt(h), Q in m/s, R in ug/s (g = 9.80665 m/s^2). ``data``: empty.
-    """
-    sensor = _check_sensor(sensor or fit.sensor)
-    v = {n: fit.terms[n].value for n in TERMS}
-    if sensor == "gyro":
-        conv = {
-            "white_noise": [("deg/sqrt(h)", _DEG * 60.0), ("deg/s/sqrt(Hz)", _DEG)],
-            "bias_instability": [("deg/h", _DEG * 3600.0)],
-            "random_walk": [("deg/h/sqrt(h)", _DEG * 3600.0**1.5)],
-            "quantization": [("deg", _DEG)],
-            "rate_ramp": [("deg/h^2", _DEG * 3600.0**2)],
-        }
-    elif sensor == "accel":
-        conv = {
-            "white_noise": [("ug/sqrt(Hz)", 1e6 / _G0), ("m/s/sqrt(h)", 60.0)],
-            "bias_instability": [("ug", 1e6 / _G0)],
-            "random_walk": [("ug/sqrt(s)", 1e6 / _G0), ("m/s^2/sqrt(h)", 60.0)],
-            "quantization": [("m/s", 1.0)],
-            "rate_ramp": [("ug/s", 1e6 / _G0)],
-        }
-    else:
-        return {}
-    out: dict[str, dict[str, Any]] = {}
-    for name, lst in conv.items():
-        ident = fit.terms[name].identifiable
-        out[name] = {u: _finite(v[name] * f) for u, f in lst}
-        out[name]["identifiable"] = ident
-    return out
-
-
-def advice_text(fit: AxisFit) -> list[str]:
-    """Human-readable record-length advice, e.g. ``'record 2.3 h more for K'``."""
-    lines = []
-    for name in TERMS:
-        s = fit.record_advice.get(name)
-        sym = _SYMBOL[name]
-        if s is None:
-            lines.append(f"{sym}: +-10 % at 68 % is out of reach of a longer record of this "
-                         "kind (or the record length is unknown)")
-        elif s == 0.0:
-            lines.append(f"{sym}: already within +-10 % at 68 %")
-        else:
-            lines.append(f"record {_hours(s)} more for {sym}")
-    return lines
-
-
-def axis_fit_to_dict(fit: AxisFit, sensor: str | None = None) -> dict[str, Any]:
-    """A JSON-able dict of one axis fit (NaN becomes None).
-
-    Keys: ``terms`` (name -> value, lo68, hi68, lo95, hi95, unit, identifiable, method),
-    ``readoffs``, ``readoff_method``, ``short_tau_slope``, ``record_advice`` (extra seconds),
-    ``record_advice_text``, ``datasheet_units``, ``model``, ``fit`` (deviance, points,
-    tau_b_s, correlation inflation per term).
-    """
-    sensor = _check_sensor(sensor or fit.sensor)
-    units = UNITS[sensor]
-    terms = {}
-    for name in TERMS:
-        t = fit.terms[name]
-        terms[name] = {"value": _finite(t.value), "lo68": _finite(t.lo68),
-                       "hi68": _finite(t.hi68), "lo95": _finite(t.lo95),
-                       "hi95": _finite(t.hi95), "unit": units[name],
-                       "identifiable": bool(t.identifiable), "method": t.method}
-    return {
-        "model": "AVAR = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2 "
-                 "(IEEE Std 952)",
-        "terms": terms,
-        "readoffs": {n: (None if v is None else _finite(v)) for n, v in fit.readoffs.items()},
-        "readoff_method": "slope lines on ADEV: N at 1 s (-1/2), K at 3 s (+1/2), Q at sqrt(3) "
-                          "s (-1), R at sqrt(2) s (+1), B = min ADEV / 0.664",
-        "short_tau_slope": _finite(fit.short_tau_slope),
-        "record_advice": {n: (None if v is None else _finite(v))
-                          for n, v in fit.record_advice.items()},
-        "record_advice_text": advice_text(fit),
-        "datasheet_units": datasheet_units(fit, sensor),
-        "fit": {"deviance": _finite(fit.deviance), "points": fit.points,
-                "tau_b_s": None if fit.tau_b is None else _finite(fit.tau_b),
-                "correlation_inflation": {n: _finite(v) for n, v in fit.kappa.items()}},
-    }

@@ -72,7 +72,13 @@ def render_png(report: Mapping[str, Any], *, dpi: int = 110) -> bytes | None:
             lo = np.asarray([np.nan if v is None else v for v in c["lo"]], float)
             hi = np.asarray([np.nan if v is None else v for v in c["hi"]], float)
             color = _COLORS.get(axis_name)
-            ax.loglog(tau, dev, "-", color=color, lw=1.4, label=f"{axis_name}")
+            fit = axd.get("fit") or {}
+            label = axis_name
+            if fit.get("status") == "misfit":
+                ratio = fit.get("chi2_per_dof")
+                label += (f" (model misfit, chi2/dof {ratio:.1f})" if ratio is not None
+                          else " (model misfit)")
+            ax.loglog(tau, dev, "-", color=color, lw=1.4, label=label)
             ax.fill_between(tau, lo, hi, color=color, alpha=0.18, lw=0)
             terms = axd.get("terms", {})
             if len(tau):

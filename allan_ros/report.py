@@ -27,6 +27,8 @@ Report schema 1 (``report.json``; scripts rely on it, new keys may be added, non
             terms: {quantization, white_noise, bias_instability, random_walk, rate_ramp:
                     {value, lo68, hi68, lo95, hi95, unit, identifiable, method}}
             readoffs, short_tau_slope, record_advice, datasheet_units, discrete_time
+            fit: {deviance, dof, chi2_per_dof, p_value, status: "ok" | "misfit",
+                  interval_scale, tau_min_s, tau_max_s, points, tau_b_s, ...}
 """
 
 from __future__ import annotations
@@ -116,6 +118,28 @@ def to_jsonable(obj: Any) -> Any:
         value = float(obj)
         return value if math.isfinite(value) else None
     return obj
+
+
+def fit_misfits(report: Mapping[str, Any]) -> list[str]:
+    """One line per axis whose noise-model fit is a misfit (the model does not explain the
+    curve: its intervals are widened, the values are to be read with care), e.g.
+    ``'gyro x: noise model misfit (chi2/dof 14.2, p 3e-06), intervals widened about x3.8'``."""
+    out = []
+    for sensor, block in (report.get("sensors") or {}).items():
+        for axis, ax in (block.get("axes") or {}).items():
+            fit = ax.get("fit") or {}
+            if fit.get("status") != "misfit":
+                continue
+            ratio, p = fit.get("chi2_per_dof"), fit.get("p_value")
+            scale = fit.get("interval_scale") or 1.0
+            out.append(f"{sensor} {axis}: noise model misfit (chi2/dof {_num(ratio, '.1f')}, "
+                       f"p {_num(p, '.1g')}), intervals widened about "
+                       f"x{_num(scale ** 0.5, '.1f')}")
+    return out
+
+
+def _num(v: Any, spec: str) -> str:
+    return "?" if v is None else format(float(v), spec)
 
 
 def report_json(report: Mapping[str, Any]) -> str:

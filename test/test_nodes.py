@@ -221,8 +221,10 @@ def test_analyzer_matches_offline_analysis_and_latches(ros, tmp_path: Path) -> N
     assert spin_until(ex, lambda: node.analyzer.counters.accepted == n, 10.0), (
         f"analyzer accepted {node.analyzer.counters.accepted} of {n} messages")
     node.analyzer.flush()
-    node.report = None
-    assert spin_until(ex, lambda: node.report is not None, 5.0)
+    # the fit runs off the executor: wait for a report of a snapshot taken after the flush
+    taken = node.snapshots
+    assert spin_until(ex, lambda: node.report is not None
+                      and node.report["input"]["snapshot"] > taken, 10.0)
 
     # a subscriber created after publication still receives the latched outputs
     late = rclpy.create_node("late_filter", context=ctx)

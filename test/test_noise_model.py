@@ -21,16 +21,13 @@ from allan_ros.noise_model import (
     TERMS,
     UNITS,
     approx_edf,
-    axis_fit_to_dict,
-    datasheet_units,
-    discrete_time,
     fit_axis,
     fit_result,
-    kalibr_block,
     model_avar,
     short_tau_slope,
     slope_readoffs,
 )
+from allan_ros.noise_outputs import axis_fit_to_dict, datasheet_units, discrete_time, kalibr_block
 from allan_ros.synth import NoiseSpec, gauss_markov_avar, generate
 
 FLOOR = 2.0 * math.log(2.0) / math.pi
@@ -228,26 +225,52 @@ def test_kalibr_block_max_and_mean() -> None:
         kalibr_block(gf, [], 100.0)
 
 
+def _exact_fit(**kw: float) -> object:
+    fs, n = 100.0, 2_000_000
+    m = np.unique(np.round(np.geomspace(1, n // 3, 60)).astype(int))
+    tau = m / fs
+    edf = approx_edf(tau, fs, n, np.zeros(tau.size)) * 100.0  # very precise points
+    return fit_axis(tau, model_avar(tau, _coeffs(**kw)), edf, sensor="gyro", fs=fs)
+
+
 def test_discrete_time_and_gauss_markov_equivalent() -> None:
     fs = 100.0
-    spec = NoiseSpec(white=2e-4, bias_instability=5e-5, random_walk=1e-5)
-    fit = _fit_3axes(12, spec, "gyro", n=120_000)[0]
+    fit = _exact_fit(white_noise=2e-4, bias_instability=5e-5, random_walk=1e-5)
+    assert fit.terms["bias_instability"].identifiable and fit.terms["random_walk"].identifiable
     dt = discrete_time(fit, fs)
     n = fit.terms["white_noise"].value
     k = fit.terms["random_walk"].value
-    b = fit.terms["bias_instability"].value
+    b = fit.terms["bias_instability"]
     assert dt["white_noise_variance_per_sample"] == pytest.approx(n**2 * fs, rel=1e-12)
     assert dt["bias_random_walk_variance_per_step"] == pytest.approx(k**2 / fs, rel=1e-12)
     # the GM process peaks exactly at the flicker floor, at the tau of the curve minimum
+    assert dt["gauss_markov_identifiable"]
     sigma, t_gm = dt["gauss_markov_sigma"], dt["gauss_markov_tau_s"]
+    assert dt["gauss_markov_sigma_lo95"] <= sigma <= dt["gauss_markov_sigma_hi95"]
     tau = np.geomspace(t_gm / 100, t_gm * 100, 20001)
     gm = gauss_markov_avar(tau, sigma, t_gm)
     i = int(np.argmax(gm))
-    assert gm[i] == pytest.approx(FLOOR * b**2, rel=1e-3)
+    assert gm[i] == pytest.approx(FLOOR * b.value**2, rel=1e-3)
     assert tau[i] == pytest.approx(fit.tau_b, rel=0.01)
     phi = dt["gauss_markov_phi"]
     assert dt["gauss_markov_variance_per_step"] == pytest.approx(sigma**2 * (1 - phi**2))
     json.dumps(dt, allow_nan=False)
+
+
+def test_gauss_markov_values_only_where_the_data_determine_them() -> None:
+    # flicker floor but no random walk: the curve's minimum is the end of the record, so a
+    # correlation time would only measure the record length (the 837 s of any 1 h record)
+    fit = _exact_fit(white_noise=2e-4, bias_instability=5e-5)
+    assert fit.terms["bias_instability"].identifiable
+    assert not fit.terms["random_walk"].identifiable
+    dt = discrete_time(fit, 100.0)
+    assert not dt["gauss_markov_identifiable"]
+    for key in ("gauss_markov_sigma", "gauss_markov_tau_s", "gauss_markov_phi",
+                "gauss_markov_variance_per_step"):
+        assert dt[key] is None, key
+    assert "random walk" in dt["gauss_markov_note"] and "record" in dt["gauss_markov_note"]
+    assert dt["white_noise_variance_per_sample"] == pytest.approx(
+        fit.terms["white_noise"].value ** 2 * 100.0)
 
 
 def test_axis_fit_to_dict_and_datasheet_units() -> None:
@@ -361,3 +384,35 @@ def test_every_m_curve_is_thinned_for_the_fit() -> None:
     sel = np.unique(np.round(np.geomspace(1, m[-1], 300)).astype(int)) - 1
     ref = fit_axis(tau[sel], avar[sel], None, sensor="accel", n_samples=x.size, fs=fs)
     assert n.value == pytest.approx(ref.terms["white_noise"].value, rel=0.01)
+
+
+def test_goodness_of_fit_flags_a_curve_that_is_not_the_model() -> None:
+    fs, n = 100.0, 360_000
+    m = np.unique(np.round(np.geomspace(1, n // 4, 45)).astype(int))
+    tau = m / fs
+    edf = approx_edf(tau, fs, n, np.full(tau.size, -1.0))
+    # the five-term model itself: ok, deviance near its dof
+    good = fit_axis(tau, model_avar(tau, _coeffs(white_noise=5e-4, random_walk=2e-6)), edf,
+                    fs=fs, n_samples=n)
+    assert good.gof is not None and good.gof.status == "ok"
+    assert good.gof.chi2_per_dof < 1.0 and good.gof.scale == 1.0
+    assert good.gof.tau_min_s == tau[0] and good.gof.tau_max_s == tau[-1]
+    # white noise plus a Gauss-Markov hump (sigma 2e-3, T 100 s): the model cannot follow it
+    hump = 5e-4**2 / tau + gauss_markov_avar(tau, 2e-3, 100.0)
+    bad = fit_axis(tau, hump, edf, fs=fs, n_samples=n)
+    assert bad.gof is not None and bad.gof.status == "misfit" and bad.gof.p_value < 0.01
+    assert bad.gof.scale == pytest.approx(bad.gof.chi2_per_dof) and bad.gof.scale > 1.0
+    # a misfit widens the intervals by its scale, and the report says so
+    assert "misfit scale" in bad.terms["white_noise"].method
+    d = axis_fit_to_dict(bad, "gyro")["fit"]
+    assert d["status"] == "misfit" and d["chi2_per_dof"] > 1 and 0 <= d["p_value"] < 0.01
+    assert set(d) >= {"deviance", "dof", "chi2_per_dof", "p_value", "status", "tau_min_s",
+                      "tau_max_s", "interval_scale"}
+    json.dumps(d, allow_nan=False)
+    from allan_ros.cli import summary_row
+    from allan_ros.report import fit_misfits
+    report = {"sensors": {"gyro": {"axes": {"x": {"fit": d, "terms": {
+        "bias_instability": {"value": None, "identifiable": False}}}}}}}
+    lines = fit_misfits(report)
+    assert len(lines) == 1 and lines[0].startswith("gyro x: noise model misfit")
+    assert summary_row(report, "in.mcap", "/imu")["status"] == "misfit: gyro x"

@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +57,7 @@ from allan_ros.nodes.common import (
     to_time,
 )
 from allan_ros.nodes.messages import curve_msg, noise_msg
-from allan_ros.report import write_outputs
+from allan_ros.report import fit_misfits, write_outputs
 from allan_ros.segments import DetectorConfig
 from allan_ros.streaming import StopEvent, StreamingAnalyzer, StreamingConfig
 
@@ -137,6 +139,12 @@ class AllanAnalyzerNode(Node):
         self.publish_errors = 0
         self._last_error = ""
         self._white_var: dict[str, np.ndarray] = {}
+        # the fit runs on one worker thread (see _on_publish); its result is published from
+        # the executor's thread
+        self._fit_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="allan_fit")
+        self._fit_future: Future[dict[str, Any]] | None = None
+        self._closing = False
+        self.snapshots = 0               # curve snapshots taken (report["input"]["snapshot"])
 
         self.sub = self.create_subscription(Imu, "imu/data_raw", self._on_imu, SENSOR_QOS)
         self.topic = self.sub.topic_name
@@ -214,6 +222,12 @@ class AllanAnalyzerNode(Node):
     # ------------------------------------------------------------------ results
     def compute_report(self) -> dict[str, Any] | None:
         """The current report (schema 1) from the pooled sums, or None before any terms."""
+        job = self._report_job()
+        return None if job is None else job()
+
+    def _report_job(self) -> Callable[[], dict[str, Any]] | None:
+        """A snapshot of the curves (taken here, on the executor's thread) and the work that
+        turns it into a report (the fit: safe to run on another thread), or None."""
         conf = float(self.values["confidence"])
         gyro = self.analyzer.gyro_result(conf)
         accel = self.analyzer.accel_result(conf)
@@ -225,20 +239,39 @@ class AllanAnalyzerNode(Node):
         windows = {"count": c.windows, "static_time_s": c.static_time_s,
                    "samples_used": int(round(c.static_time_s * (self.analyzer.fs or 0))),
                    "accepted": c.accepted}
-        meta = {"source": "live", "topic": self.topic, "counters": c.__dict__}
-        return build_report({"gyro": gyro, "accel": accel}, config=cfg, windows=windows,
-                            input_meta=meta)
+        self.snapshots += 1
+        meta = {"source": "live", "topic": self.topic, "counters": dict(c.__dict__),
+                "snapshot": self.snapshots}
+        curves = {"gyro": gyro, "accel": accel}
+        return lambda: build_report(curves, config=cfg, windows=windows, input_meta=meta)
 
     def _on_publish(self) -> None:
+        """Publish a finished fit, and start the next one off the executor: the fit takes
+        up to seconds on a slow computer, and the executor must keep taking samples."""
+        fut = self._fit_future
+        if fut is not None:
+            if not fut.done():
+                return
+            self._fit_future = None
+            try:
+                report = fut.result()
+            except Exception as exc:  # a fit failure must not kill the node
+                self.publish_errors += 1
+                self._last_error = f"fit: {exc}"
+                self.get_logger().error(self._last_error)
+            else:
+                self._publish_report(report)
         try:
-            report = self.compute_report()
-        except Exception as exc:  # a fit failure must not kill the node
+            job = self._report_job()
+        except Exception as exc:
             self.publish_errors += 1
             self._last_error = f"fit: {exc}"
             self.get_logger().error(self._last_error)
             return
-        if report is None:
-            return
+        if job is not None and not self._closing:
+            self._fit_future = self._fit_pool.submit(job)
+
+    def _publish_report(self, report: dict[str, Any]) -> None:
         self.report = report
         for s in ("gyro", "accel"):
             block = report["sensors"][s]
@@ -286,6 +319,11 @@ class AllanAnalyzerNode(Node):
                             warnings.append(f"{axis} {term} {d['value']:.3g} > {lim:.3g}")
                     for adv in ax.get("record_advice_text", []) or []:
                         warnings.append(f"{axis}: {adv}")
+                    fit = ax.get("fit") or {}
+                    values.append((f"{axis}.fit", f"{fit.get('status', '?')} (chi2/dof "
+                                   f"{fit.get('chi2_per_dof')})"))
+                misfits = [m for m in fit_misfits(self.report or {}) if m.startswith(sensor)]
+                warnings[:0] = misfits           # a misfit is the first thing to say
             if self.publish_errors:
                 level, msg = ERROR, self._last_error
             elif stale:
@@ -306,6 +344,7 @@ class AllanAnalyzerNode(Node):
     # ------------------------------------------------------------------ services
     def _on_reset(self, request: Any, response: Any) -> Any:
         self.analyzer.reset()
+        self._fit_future = None          # a fit of the old data still running is dropped
         self.report = None
         self.publish_errors = 0
         response.success, response.message = True, "analysis reset"
@@ -334,6 +373,8 @@ class AllanAnalyzerNode(Node):
 
     def destroy_node(self) -> None:
         """Save on shutdown when ``output_dir`` is set, then destroy."""
+        self._closing = True
+        self._fit_pool.shutdown(wait=True, cancel_futures=True)
         if self.values.get("output_dir"):
             try:
                 self.save()

@@ -1,0 +1,263 @@
+"""The noise-model fit in the forms its users read: Kalibr, a Kalman filter, datasheets, JSON.
+
+:func:`kalibr_block` (``imu.yaml`` values), :func:`discrete_time` (per-sample and per-step
+variances for a filter at the sensor rate, and a Gauss-Markov bias where the data determine
+it), :func:`datasheet_units`, :func:`advice_text` and :func:`axis_fit_to_dict` (the report's
+per-axis block) turn an :class:`allan_ros.noise_model.AxisFit` into what a user reads; the
+fit itself is :mod:`allan_ros.noise_model`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from allan_ros.noise_model import (
+    _FLOOR,
+    _GM_PEAK_ADEV,
+    _GM_PEAK_TAU,
+    _SYMBOL,
+    TERMS,
+    UNITS,
+    AxisFit,
+    _check_sensor,
+    _finite,
+)
+
+__all__ = ["advice_text", "axis_fit_to_dict", "datasheet_units", "discrete_time",
+           "kalibr_block"]
+
+_G0 = 9.80665
+_DEG = 180.0 / math.pi
+
+
+def _kalibr_value(fits: Sequence[AxisFit], name: str, mode: str) -> tuple[float, list[int]]:
+    vals, flagged = [], []
+    for i, f in enumerate(fits):
+        term = f.terms[name]
+        v = term.value if term.identifiable else term.hi95
+        if not term.identifiable:
+            flagged.append(i)
+        vals.append(v)
+    arr = np.asarray(vals, dtype=np.float64)
+    arr = arr[np.isfinite(arr) & (arr > 0)]
+    if arr.size == 0:
+        raise ValueError(f"no axis gives a finite, positive {name}: cannot write a Kalibr block")
+    return (float(np.max(arr)) if mode == "max" else float(np.mean(arr))), flagged
+
+
+def kalibr_block(gyro_fits: Sequence[AxisFit], accel_fits: Sequence[AxisFit], fs: float, *,
+                 rostopic: str = "/imu/data_raw", mode: str = "max") -> dict[str, Any]:
+    """Kalibr ``imu.yaml`` values (continuous-time densities, SI).
+
+    Parameters
+    ----------
+    gyro_fits, accel_fits : sequence of AxisFit
+        One per axis.
+    fs : float
+        IMU rate [Hz] (``update_rate``).
+    rostopic : str
+    mode : {'max', 'mean'}
+        Worst axis (default) or mean over axes.
+
+    Returns
+    -------
+    dict
+        ``accelerometer_noise_density`` [m/s^2/sqrt(Hz)], ``accelerometer_random_walk``
+        [m/s^3/sqrt(Hz)], ``gyroscope_noise_density`` [rad/s/sqrt(Hz)],
+        ``gyroscope_random_walk`` [rad/s^2/sqrt(Hz)], ``rostopic``, ``update_rate`` [Hz], and
+        ``notes``: a list of strings for the writer's comments (e.g. a random walk that is
+        only an upper bound). Comment strings per key: ``noise_model.KALIBR_COMMENTS``. Values are
+        always > 0 (a term that is not identifiable contributes its 95 % upper bound);
+        ``ValueError`` when no axis gives a finite positive value.
+    """
+    if mode not in ("max", "mean"):
+        raise ValueError(f"mode must be 'max' or 'mean', got {mode!r}")
+    if not (math.isfinite(float(fs)) and float(fs) > 0):
+        raise ValueError(f"fs must be a positive finite number of Hz, got {fs!r}")
+    if not gyro_fits or not accel_fits:
+        raise ValueError("kalibr_block needs at least one gyro and one accel AxisFit")
+    out: dict[str, Any] = {}
+    notes: list[str] = []
+    axes = "xyz"
+    for key, fits, name in (
+        ("accelerometer_noise_density", accel_fits, "white_noise"),
+        ("accelerometer_random_walk", accel_fits, "random_walk"),
+        ("gyroscope_noise_density", gyro_fits, "white_noise"),
+        ("gyroscope_random_walk", gyro_fits, "random_walk"),
+    ):
+        v, flagged = _kalibr_value(fits, name, mode)
+        out[key] = v
+        if flagged:
+            ax = ", ".join(axes[i] if i < 3 else f"c{i}" for i in flagged)
+            adv = [fits[i].record_advice.get(name) for i in flagged]
+            more = [a for a in adv if a is not None]
+            tail = (f"; about {_hours(max(more))} more record for +-10 % at 68 %" if more
+                    else "")
+            notes.append(f"{key} uses the 95 % upper bound on axis {ax}: the record does not "
+                         f"identify the {name.replace('_', ' ')}{tail}")
+    out["rostopic"] = str(rostopic)
+    out["update_rate"] = float(fs)
+    out["notes"] = notes
+    return out
+
+
+def _hours(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def discrete_time(fit: AxisFit, fs: float) -> dict[str, Any]:
+    """Discrete-time noise values for a filter running at the sensor rate ``fs`` [Hz].
+
+    Returns a JSON-able dict: ``white_noise_variance_per_sample`` = N^2 fs [(rad/s)^2]
+    (``sensor_msgs/Imu`` covariance diagonal), ``white_noise_sigma_per_sample`` = N sqrt(fs),
+    ``bias_random_walk_variance_per_step`` = K^2/fs [(rad/s)^2], and the first-order
+    Gauss-Markov bias equivalent to B (``gauss_markov_sigma`` = B 0.6643/0.6174 with its 95 %
+    bounds, ``gauss_markov_tau_s`` = tau_b/1.893, ``gauss_markov_phi`` = exp(-1/(fs T)),
+    ``gauss_markov_variance_per_step`` = sigma^2 (1 - phi^2)); see
+    :mod:`allan_ros.noise_model`.  The Gauss-Markov values are given only where the data
+    determine them (B and K both identified: the curve's minimum is the sensor's, not the
+    record's end), else None with ``gauss_markov_note`` saying why.  Each value's
+    ``*_identifiable`` flag tells whether it rests on an upper bound.
+    """
+    if not (math.isfinite(float(fs)) and float(fs) > 0):
+        raise ValueError(f"fs must be a positive finite number of Hz, got {fs!r}")
+    fs = float(fs)
+    n = fit.terms["white_noise"]
+    k = fit.terms["random_walk"]
+    b = fit.terms["bias_instability"]
+    out: dict[str, Any] = {"fs_hz": fs}
+    out["white_noise_variance_per_sample"] = _finite(n.value**2 * fs)
+    out["white_noise_sigma_per_sample"] = _finite(n.value * math.sqrt(fs))
+    out["white_noise_identifiable"] = n.identifiable
+    out["bias_random_walk_variance_per_step"] = _finite(k.value**2 / fs)
+    out["bias_random_walk_identifiable"] = k.identifiable
+    ratio = math.sqrt(_FLOOR) / _GM_PEAK_ADEV
+    sigma = b.value * ratio
+    tau_b = fit.tau_b if fit.tau_b is not None else float("nan")
+    # the Gauss-Markov equivalent rests on the curve's minimum: only where both the flicker
+    # floor and the random walk that ends it are identified is that minimum a property of the
+    # sensor; otherwise it is the end of the record, and T would only measure the record length
+    determined = b.identifiable and k.identifiable and math.isfinite(tau_b)
+    t_gm = tau_b / _GM_PEAK_TAU if determined else float("nan")
+    out["gauss_markov_sigma"] = _finite(sigma) if determined else None
+    out["gauss_markov_sigma_lo95"] = _finite(b.lo95 * ratio) if determined else None
+    out["gauss_markov_sigma_hi95"] = _finite(b.hi95 * ratio) if determined else None
+    out["gauss_markov_tau_s"] = _finite(t_gm)
+    if determined and t_gm > 0:
+        phi = math.exp(-1.0 / (fs * t_gm))
+        out["gauss_markov_phi"] = phi
+        out["gauss_markov_variance_per_step"] = _finite(sigma**2 * (1.0 - phi**2))
+        out["gauss_markov_driving_density"] = _finite(sigma * math.sqrt(2.0 / t_gm))
+        out["gauss_markov_note"] = ("sigma, T from the flicker floor and the tau of the "
+                                    "curve's minimum")
+    else:
+        out["gauss_markov_phi"] = None
+        out["gauss_markov_variance_per_step"] = None
+        out["gauss_markov_driving_density"] = None
+        missing = [x for x, t in (("bias instability", b), ("random walk", k))
+                   if not t.identifiable]
+        out["gauss_markov_note"] = (
+            "not determined: the record does not identify the " + " and the ".join(missing)
+            + ", so the curve's minimum (and T) would only reflect the record length; use "
+            "the white and random-walk values, or record longer")
+    out["gauss_markov_identifiable"] = bool(determined)
+    out["formulas"] = ("white: N^2 fs; bias random walk: K^2/fs; Gauss-Markov: sigma = "
+                       "0.6643 B / 0.6174, T = tau_min / 1.893, phi = exp(-1/(fs T))")
+    return out
+
+
+def datasheet_units(fit: AxisFit, sensor: str | None = None) -> dict[str, dict[str, Any]]:
+    """The fitted values in datasheet units.
+
+    Gyro: N in deg/sqrt(h) and deg/s/sqrt(Hz), B in deg/h, K in (deg/h)/sqrt(h), Q in deg,
+    R in deg/h^2. Accel: N in ug/sqrt(Hz) and m/s/sqrt(h), B in ug, K in ug/sqrt(s) and
+    (m/s^2)/sqrt(h), Q in m/s, R in ug/s (g = 9.80665 m/s^2). ``data``: empty.
+    """
+    sensor = _check_sensor(sensor or fit.sensor)
+    v = {n: fit.terms[n].value for n in TERMS}
+    if sensor == "gyro":
+        conv = {
+            "white_noise": [("deg/sqrt(h)", _DEG * 60.0), ("deg/s/sqrt(Hz)", _DEG)],
+            "bias_instability": [("deg/h", _DEG * 3600.0)],
+            "random_walk": [("deg/h/sqrt(h)", _DEG * 3600.0**1.5)],
+            "quantization": [("deg", _DEG)],
+            "rate_ramp": [("deg/h^2", _DEG * 3600.0**2)],
+        }
+    elif sensor == "accel":
+        conv = {
+            "white_noise": [("ug/sqrt(Hz)", 1e6 / _G0), ("m/s/sqrt(h)", 60.0)],
+            "bias_instability": [("ug", 1e6 / _G0)],
+            "random_walk": [("ug/sqrt(s)", 1e6 / _G0), ("m/s^2/sqrt(h)", 60.0)],
+            "quantization": [("m/s", 1.0)],
+            "rate_ramp": [("ug/s", 1e6 / _G0)],
+        }
+    else:
+        return {}
+    out: dict[str, dict[str, Any]] = {}
+    for name, lst in conv.items():
+        ident = fit.terms[name].identifiable
+        out[name] = {u: _finite(v[name] * f) for u, f in lst}
+        out[name]["identifiable"] = ident
+    return out
+
+
+def advice_text(fit: AxisFit) -> list[str]:
+    """Human-readable record-length advice, e.g. ``'record 2.3 h more for K'``."""
+    lines = []
+    for name in TERMS:
+        s = fit.record_advice.get(name)
+        sym = _SYMBOL[name]
+        if s is None:
+            lines.append(f"{sym}: +-10 % at 68 % is out of reach of a longer record of this "
+                         "kind (or the record length is unknown)")
+        elif s == 0.0:
+            lines.append(f"{sym}: already within +-10 % at 68 %")
+        else:
+            lines.append(f"record {_hours(s)} more for {sym}")
+    return lines
+
+
+def axis_fit_to_dict(fit: AxisFit, sensor: str | None = None) -> dict[str, Any]:
+    """A JSON-able dict of one axis fit (NaN becomes None).
+
+    Keys: ``terms`` (name -> value, lo68, hi68, lo95, hi95, unit, identifiable, method),
+    ``readoffs``, ``readoff_method``, ``short_tau_slope``, ``record_advice`` (extra seconds),
+    ``record_advice_text``, ``datasheet_units``, ``model``, ``fit`` (deviance, points,
+    tau_b_s, correlation inflation per term).
+    """
+    sensor = _check_sensor(sensor or fit.sensor)
+    units = UNITS[sensor]
+    terms = {}
+    for name in TERMS:
+        t = fit.terms[name]
+        terms[name] = {"value": _finite(t.value), "lo68": _finite(t.lo68),
+                       "hi68": _finite(t.hi68), "lo95": _finite(t.lo95),
+                       "hi95": _finite(t.hi95), "unit": units[name],
+                       "identifiable": bool(t.identifiable), "method": t.method}
+    return {
+        "model": "AVAR = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2 "
+                 "(IEEE Std 952)",
+        "terms": terms,
+        "readoffs": {n: (None if v is None else _finite(v)) for n, v in fit.readoffs.items()},
+        "readoff_method": "slope lines on ADEV: N at 1 s (-1/2), K at 3 s (+1/2), Q at sqrt(3) "
+                          "s (-1), R at sqrt(2) s (+1), B = min ADEV / 0.664",
+        "short_tau_slope": _finite(fit.short_tau_slope),
+        "record_advice": {n: (None if v is None else _finite(v))
+                          for n, v in fit.record_advice.items()},
+        "record_advice_text": advice_text(fit),
+        "datasheet_units": datasheet_units(fit, sensor),
+        "fit": {"deviance": _finite(fit.deviance), "points": fit.points,
+                "tau_b_s": None if fit.tau_b is None else _finite(fit.tau_b),
+                "correlation_inflation": {n: _finite(v) for n, v in fit.kappa.items()},
+                **(fit.gof.to_dict() if fit.gof is not None else
+                   {"status": "no fit", "dof": None, "chi2_per_dof": None, "p_value": None,
+                    "interval_scale": None, "tau_min_s": None, "tau_max_s": None})},
+    }
