@@ -22,6 +22,7 @@ from geometry_msgs.msg import Vector3Stamped  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -184,13 +185,52 @@ def test_driver_i2c_without_bus_fails_at_start_with_a_clear_message(ros) -> None
             cli_args=["--ros-args", "--params-file", DRIVER_YAML])
 
 
+@pytest.mark.parametrize("override,match", [
+    (Parameter("device", value="bogus"), "device='bogus': must be one of"),
+    (Parameter("odr_hz", value=2000.0), r"odr_hz=2000.0: out of range in \[14.9, 952.0\]"),
+    (Parameter("burst_samples", value=64), r"burst_samples=64: out of range in \[1, 32\]"),
+    (Parameter("odr_hz", value="fast"), "odr_hz='fast': expected a float"),
+])
+def test_driver_bad_parameters_fail_at_start_in_one_line(ros, override, match) -> None:
+    from allan_ros.nodes.common import StartupError
+
+    ctx, _ = ros
+    with pytest.raises(StartupError, match=match):
+        LSM9DS1DriverNode(context=ctx, parameter_overrides=[
+            Parameter("device", value="sim"), override])
+
+
+def test_driver_integer_for_a_double_and_parameters_that_act(ros) -> None:
+    ctx, ex = ros
+    node = driver_node(ctx, odr_hz=238)          # ``-p odr_hz:=238`` types an integer
+    assert node.get_parameter("odr_hz").value == 238.0 and node.cfg.odr_hz == 238.0
+    probe = rclpy.create_node("probe_params", context=ctx)
+    imu: list[Imu] = []
+    probe.create_subscription(Imu, "imu/data_raw", imu.append, 10)   # default: reliable
+    ex.add_node(node)
+    ex.add_node(probe)
+    assert spin_until(ex, lambda: len(imu) > 10, 10.0)
+    assert imu[-1].angular_velocity_covariance[0] == 0.0          # unknown at start
+    res = node.set_parameters([Parameter("angular_velocity_stddev", value=0.01),
+                               Parameter("linear_acceleration_stddev", value=0.05),
+                               Parameter("sim_nack_probability", value=0.25)])
+    assert all(r.successful for r in res)
+    assert node.bus.nack_probability == 0.25
+    imu.clear()
+    assert spin_until(ex, lambda: len(imu) > 10, 10.0)
+    assert imu[-1].angular_velocity_covariance[0] == pytest.approx(1e-4)
+    assert imu[-1].linear_acceleration_covariance[4] == pytest.approx(2.5e-3)
+    res = node.set_parameters([Parameter("odr_hz", value=476.0)])
+    assert not res[0].successful and "read-only" in res[0].reason
+
+
 # ---------------------------------------------------------------------------------- analyzer
 def _imu_msgs(samples: ImuSamples) -> list[Imu]:
     out = []
     for t, g, a in zip(samples.t, samples.gyro, samples.accel):
         m = Imu()
         m.header.stamp = to_time(float(t))
-        m.header.frame_id = "imu_link"
+        m.header.frame_id = "rig_imu"
         m.orientation_covariance[0] = -1.0
         m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = map(float, g)
         m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = map(float, a)
@@ -259,6 +299,8 @@ def test_analyzer_matches_offline_analysis_and_latches(ros, tmp_path: Path) -> N
     cov = got["cov"][-1]
     np.testing.assert_allclose(cov.angular_velocity_covariance[0], white[0] ** 2 * fs,
                                rtol=1e-6)  # per-sample variance N^2 fs
+    # the outputs carry the input's frame (REP-145), not a hard-coded one
+    assert cov.header.frame_id == "rig_imu" and got["bias"][-1].header.frame_id == "rig_imu"
     assert got["bias"][-1].vector.z == pytest.approx(0.02, abs=0.002)  # mean rate of the stop
 
     # ~/save writes the offline tool's formats
@@ -297,12 +339,17 @@ def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
     """The README's rig: lsm9ds1_driver (sim) -> imu/data_raw -> allan_analyzer."""
     ctx, ex = ros
     driver = driver_node(ctx, odr_hz=238.0)
+    # reliable end to end (QoS overrides), so that the messages can be counted
     analyzer = analyzer_node(ctx, publish_period_s=1.0, min_static_s=1.0,
-                             static_window_s=0.25, tau_max_s=1.0)
+                             static_window_s=0.25, tau_max_s=1.0, **{
+                                 "qos_overrides./imu/data_raw.subscription.reliability":
+                                 "reliable"})
+    assert analyzer.sub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
     late = rclpy.create_node("filter", context=ctx)
     probe = rclpy.create_node("probe", context=ctx)
     seen: list[Imu] = []
-    probe.create_subscription(Imu, "imu/data_raw", seen.append, SENSOR_QOS)
+    probe.create_subscription(Imu, "imu/data_raw", seen.append,
+                              QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
     ex.add_node(driver)
     ex.add_node(analyzer)
     ex.add_node(probe)
@@ -312,7 +359,9 @@ def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
     spin_until(ex, lambda: False, 0.5)
     analyzer._on_batch()
     analyzer.analyzer.flush()
-    analyzer._on_publish()
+    taken = analyzer.snapshots             # the fit runs off the executor: wait for its report
+    assert spin_until(ex, lambda: analyzer.report is not None
+                      and analyzer.report["input"]["snapshot"] > taken, 30.0)
     noise: list[Float64MultiArray] = []
     curves: list[Float64MultiArray] = []
     late.create_subscription(Float64MultiArray, "allan/gyro/noise", noise.append, LATCHED_QOS)
@@ -343,3 +392,47 @@ def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
     analyzer.destroy_node()
     late.destroy_node()
     probe.destroy_node()
+
+
+def test_ctrl_c_exits_cleanly_while_data_flow(ros) -> None:
+    """SIGINT (what Ctrl-C sends to ``ros2 run``) to a driver and an analyzer while messages
+    flow and the analyzer fits: exit code 0, no traceback, every time."""
+    import signal
+    import subprocess
+    import sys
+
+    ctx, ex = ros
+    probe = rclpy.create_node("ctrl_c_probe", context=ctx)
+    seen: dict[str, int] = {"analyzer": 0}
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name.startswith("allan_analyzer") and "collecting" not in st.message \
+                    and "no data" not in st.message:
+                seen["analyzer"] += 1
+
+    probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    received = []
+    probe.create_subscription(Imu, "imu/data_raw", received.append, 10)   # default QoS
+    ex.add_node(probe)
+    for run_no in range(3):
+        seen["analyzer"] = 0
+        received.clear()
+        procs = [subprocess.Popen(
+            [sys.executable, "-m", mod, "--ros-args", *args],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            for mod, args in (
+                ("allan_ros.nodes.driver_node", ["-p", "device:=sim", "-p", "odr_hz:=476.0"]),
+                ("allan_ros.nodes.analyzer_node", ["-p", "publish_period_s:=0.5",
+                                                   "-p", "min_static_s:=1.0"]))]
+        try:
+            # data flow to a default (reliable) subscriber, and the analyzer has results
+            assert spin_until(ex, lambda: len(received) > 100 and seen["analyzer"] > 0, 60.0), (
+                run_no, len(received), seen)
+        finally:
+            for p in procs:
+                p.send_signal(signal.SIGINT)
+            outs = [p.communicate(timeout=60)[0] for p in procs]
+        for p, out in zip(procs, outs):
+            assert p.returncode == 0, (run_no, p.args, out[-2000:])
+            assert "Traceback" not in out, (run_no, p.args, out[-2000:])

@@ -33,6 +33,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -145,8 +146,13 @@ class AllanAnalyzerNode(Node):
         self._fit_future: Future[dict[str, Any]] | None = None
         self._closing = False
         self.snapshots = 0               # curve snapshots taken (report["input"]["snapshot"])
+        self.frame_id = "imu_link"       # the input's frame (REP-145), from its messages
 
-        self.sub = self.create_subscription(Imu, "imu/data_raw", self._on_imu, SENSOR_QOS)
+        # best effort by default (it then takes any sensor publisher); QoS overrides accepted,
+        # e.g. qos_overrides./imu/data_raw.subscription.reliability:=reliable
+        self.sub = self.create_subscription(
+            Imu, "imu/data_raw", self._on_imu, SENSOR_QOS,
+            qos_overriding_options=QoSOverridingOptions.with_default_policies())
         self.topic = self.sub.topic_name
         pub = self.create_publisher
         self.pub_curve = {s: pub(Float64MultiArray, f"allan/{s}/curve", LATCHED_QOS)
@@ -180,6 +186,7 @@ class AllanAnalyzerNode(Node):
         st = msg.header.stamp
         w, a = msg.angular_velocity, msg.linear_acceleration
         self.received += 1
+        self.frame_id = msg.header.frame_id or self.frame_id
         self._buf_t.append(st.sec + st.nanosec * 1e-9)
         self._buf.append((w.x, w.y, w.z, a.x, a.y, a.z))
         self._last_data = time.monotonic()
@@ -211,7 +218,7 @@ class AllanAnalyzerNode(Node):
                 self.last_stop = ev
                 msg = Vector3Stamped()
                 msg.header.stamp = to_time(ev.t_end)
-                msg.header.frame_id = "imu_link"
+                msg.header.frame_id = self.frame_id
                 msg.vector.x, msg.vector.y, msg.vector.z = (float(x) for x in ev.gyro_mean)
                 self.pub_bias.publish(msg)
             else:
@@ -282,7 +289,7 @@ class AllanAnalyzerNode(Node):
                 for a in ("x", "y", "z")])
         cov = Imu()
         cov.header.stamp = self.get_clock().now().to_msg()
-        cov.header.frame_id = "imu_link"
+        cov.header.frame_id = self.frame_id
         cov.orientation_covariance[0] = -1.0
         cov.angular_velocity_covariance = diagonal_covariance(self._white_var["gyro"])
         cov.linear_acceleration_covariance = diagonal_covariance(self._white_var["accel"])

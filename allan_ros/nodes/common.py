@@ -22,6 +22,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
@@ -41,6 +42,16 @@ SENSOR_QOS = QoSProfile(
     depth=500,
     reliability=qos_profile_sensor_data.reliability,
     durability=qos_profile_sensor_data.durability,
+)
+#: What the driver publishes with: reliable, volatile, depth 500. A reliable writer serves both
+#: kinds of reader, so a ``qos_profile_sensor_data`` subscriber and a default (reliable, depth
+#: 10) one such as imu_tools' filters both receive it; users may override it per topic
+#: (``qos_overrides./imu/data_raw.publisher.reliability`` etc.).
+DRIVER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=500,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
 )
 #: Latched results: a Kalman filter started later still receives the last curve/parameters.
 LATCHED_QOS = QoSProfile(
@@ -86,12 +97,38 @@ def declare(node: Node, params: Sequence[Param]) -> dict[str, Any]:
             elif isinstance(p.default, float):
                 desc.floating_point_range = [FloatingPointRange(from_value=float(p.low),
                                                                 to_value=float(p.high), step=0.0)]
-        node.declare_parameter(p.name, p.default, desc)
+        try:
+            node.declare_parameter(p.name, p.default, desc)
+        except InvalidParameterTypeException:
+            given = _override(node, p.name)
+            if not (isinstance(p.default, float) and isinstance(given, int)
+                    and not isinstance(given, bool)):
+                raise StartupError(f"parameter {p.name}={given!r}: expected a "
+                                   f"{type(p.default).__name__}{_range(p)}") from None
+            # ``-p odr_hz:=238``: an integer typed for a double is that double
+            try:
+                node.declare_parameter(p.name, float(given), desc, ignore_override=True)
+            except InvalidParameterValueException:
+                raise StartupError(f"parameter {p.name}={given!r}: out of range"
+                                   f"{_range(p)}") from None
+        except InvalidParameterValueException:
+            raise StartupError(f"parameter {p.name}={_override(node, p.name)!r}: out of range"
+                               f"{_range(p)}") from None
         value = node.get_parameter(p.name).value
         if p.choices and value not in p.choices:
-            raise ValueError(f"parameter {p.name}={value!r}: must be one of {list(p.choices)}")
+            raise StartupError(f"parameter {p.name}={value!r}: must be one of {list(p.choices)}")
         values[p.name] = value
     return values
+
+
+def _override(node: Node, name: str) -> Any:
+    """The value given for ``name`` on the command line or in a params file (or None)."""
+    over = getattr(node, "_parameter_overrides", {}).get(name)
+    return None if over is None else over.value
+
+
+def _range(p: Param) -> str:
+    return f" in [{p.low}, {p.high}]" if p.low is not None else ""
 
 
 def reject_read_only(params: Sequence[Param]) -> Callable[[list[Any]], SetParametersResult]:
@@ -160,10 +197,28 @@ def run(node_factory: Callable[[], Node], args: list[str] | None) -> int:
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = 1
+    except Exception as exc:
+        # Ctrl-C shuts the context down under a callback that is still publishing, or while
+        # the executor builds its wait set (RCLError, or pybind11's conversion errors): that
+        # is the shutdown, not a failure. Anything while the context is still up is a bug.
+        if rclpy.ok():
+            raise
+        print(f"shutdown: {type(exc).__name__} in a callback that was running "
+              "(ignored)", file=sys.stderr)
     finally:
         if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+            try:
+                node.destroy_node()
+            except Exception as exc:  # the same shutdown race, in the node's own teardown
+                if rclpy.ok():
+                    raise
+                print(f"shutdown: {type(exc).__name__} while destroying the node (ignored)",
+                      file=sys.stderr)
+        try:
+            rclpy.try_shutdown()
+        except Exception as exc:
+            print(f"shutdown: {type(exc).__name__} in rclpy's shutdown (ignored)",
+                  file=sys.stderr)
     return code
 
 

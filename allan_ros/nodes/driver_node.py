@@ -2,7 +2,8 @@
 
 Publishes ``imu/data_raw`` (sensor_msgs/Imu, no orientation), ``imu/mag``
 (sensor_msgs/MagneticField, tesla, rotated into the accel/gyro frame), ``imu/temperature``
-(sensor_msgs/Temperature, degC) with the sensor-data QoS, and ``/diagnostics``. All chip logic
+(sensor_msgs/Temperature, degC) reliable with depth 500 (``DRIVER_QOS``: best-effort and
+reliable subscribers both receive it; QoS overrides accepted), and ``/diagnostics``. All chip logic
 lives in :mod:`allan_ros.lsm9ds1`; this node only turns readings into messages.
 """
 
@@ -11,10 +12,12 @@ from __future__ import annotations
 import math
 import sys
 import time
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Imu, MagneticField, Temperature
 
 from allan_ros.lsm9ds1 import (
@@ -26,9 +29,9 @@ from allan_ros.lsm9ds1 import (
 )
 from allan_ros.nodes.common import (
     DIAGNOSTICS_QOS,
+    DRIVER_QOS,
     ERROR,
     OK,
-    SENSOR_QOS,
     WARN,
     Param,
     StartupError,
@@ -122,10 +125,19 @@ def driver_config(values: dict) -> DriverConfig:
 class LSM9DS1DriverNode(Node):
     """Timer-driven FIFO drain of one LSM9DS1; see the module docstring for the topics."""
 
+    def _on_params_set(self, params: list[Any]) -> None:
+        for prm in params:
+            self.values[prm.name] = prm.value
+            if prm.name == "sim_nack_probability" and hasattr(self.bus, "nack_probability"):
+                self.bus.nack_probability = float(prm.value)
+
     def __init__(self, *, bus: object | None = None, **kwargs: object) -> None:
         super().__init__("lsm9ds1_driver", **kwargs)
         self.values = declare(self, PARAMS)
         self.add_on_set_parameters_callback(reject_read_only(PARAMS))
+        # the parameters that are not read-only act at once (the covariances of the next
+        # message, the simulated bus's failure rate)
+        self.add_post_set_parameters_callback(self._on_params_set)
         try:
             cfg = driver_config(self.values)
         except ValueError as exc:
@@ -163,9 +175,13 @@ class LSM9DS1DriverNode(Node):
         except LSM9DS1Error as exc:
             raise StartupError(f"LSM9DS1 not reachable at start: {exc}") from exc
 
-        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", SENSOR_QOS)
-        self.pub_mag = self.create_publisher(MagneticField, "imu/mag", SENSOR_QOS)
-        self.pub_temp = self.create_publisher(Temperature, "imu/temperature", SENSOR_QOS)
+        over = QoSOverridingOptions.with_default_policies()
+        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", DRIVER_QOS,
+                                             qos_overriding_options=over)
+        self.pub_mag = self.create_publisher(MagneticField, "imu/mag", DRIVER_QOS,
+                                             qos_overriding_options=over)
+        self.pub_temp = self.create_publisher(Temperature, "imu/temperature", DRIVER_QOS,
+                                              qos_overriding_options=over)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.published = 0
         self.last_error = ""
