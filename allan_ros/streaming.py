@@ -449,6 +449,16 @@ class StreamingAnalyzer:
         return StopEvent(t_start=w["t0"], t_end=w["t1"], gyro_mean=w["sg"] / w["n"],
                          accel_mean=w["sa"] / w["n"], n=int(w["n"]))
 
+    def current_stop(self) -> StopEvent | None:
+        """The stop in progress so far (samples committed to the open window: it has already
+        lasted ``min_static_s``), or None while moving: on a rig that never moves the bias
+        estimate need not wait for a stop to end."""
+        w = self._win
+        if w is None or not w["n"]:
+            return None
+        return StopEvent(t_start=w["t0"], t_end=w["t1"], gyro_mean=w["sg"] / w["n"],
+                         accel_mean=w["sa"] / w["n"], n=int(w["n"]))
+
     def _rate_change(self, t: float, old_fs: float, measured: float,
                      events: list[Event]) -> None:
         self._counts["rate_changes"] += 1

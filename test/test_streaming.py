@@ -319,8 +319,14 @@ def test_stop_event_is_a_bias_estimate() -> None:
     assert stops[0].t_end < 12.0
     # per-sample std 0.005 over ~1000 samples: mean within ~1.6e-4 at 1 sigma
     np.testing.assert_allclose(stops[0].gyro_mean, bias, atol=1e-3)
+    # the open stop already gives the estimate (a rig that never moves): the same numbers the
+    # stop reports when it ends
+    now = an.current_stop()
+    assert now is not None and now.t_start > 15.0
+    np.testing.assert_allclose(now.gyro_mean, bias, atol=1e-3)
     stops2 = an.flush()
-    assert len(stops2) == 1 and stops2[0].t_start > 15.0
+    assert len(stops2) == 1 and stops2[0].t_start == now.t_start and stops2[0].n >= now.n
+    assert an.current_stop() is None
     assert an.flush() == []
 
 

@@ -216,15 +216,18 @@ class AllanAnalyzerNode(Node):
         for ev in events:
             if isinstance(ev, StopEvent):
                 self.last_stop = ev
-                msg = Vector3Stamped()
-                msg.header.stamp = to_time(ev.t_end)
-                msg.header.frame_id = self.frame_id
-                msg.vector.x, msg.vector.y, msg.vector.z = (float(x) for x in ev.gyro_mean)
-                self.pub_bias.publish(msg)
+                self._publish_bias(ev)
             else:
                 self.get_logger().warn(
                     f"sample rate changed ({ev.old_fs:.3f} -> {ev.measured_fs:.3f} Hz): "
                     "analysis reset")
+
+    def _publish_bias(self, ev: StopEvent) -> None:
+        msg = Vector3Stamped()
+        msg.header.stamp = to_time(ev.t_end)
+        msg.header.frame_id = self.frame_id
+        msg.vector.x, msg.vector.y, msg.vector.z = (float(x) for x in ev.gyro_mean)
+        self.pub_bias.publish(msg)
 
     # ------------------------------------------------------------------ results
     def compute_report(self) -> dict[str, Any] | None:
@@ -254,7 +257,11 @@ class AllanAnalyzerNode(Node):
 
     def _on_publish(self) -> None:
         """Publish a finished fit, and start the next one off the executor: the fit takes
-        up to seconds on a slow computer, and the executor must keep taking samples."""
+        up to seconds on a slow computer, and the executor must keep taking samples. The stop
+        in progress, if any, gives the bias estimate meanwhile."""
+        stop = self.analyzer.current_stop()
+        if stop is not None:
+            self._publish_bias(stop)
         fut = self._fit_future
         if fut is not None:
             if not fut.done():
