@@ -228,7 +228,8 @@ def advice_text(fit: AxisFit) -> list[str]:
 def axis_fit_to_dict(fit: AxisFit, sensor: str | None = None) -> dict[str, Any]:
     """A JSON-able dict of one axis fit (NaN becomes None).
 
-    Keys: ``terms`` (name -> value, lo68, hi68, lo95, hi95, unit, identifiable, method),
+    Keys: ``terms`` (name -> value, estimate, lo68, hi68, lo95, hi95, unit, identifiable,
+    method),
     ``readoffs``, ``readoff_method``, ``short_tau_slope``, ``record_advice`` (extra seconds),
     ``record_advice_text``, ``datasheet_units``, ``model``, ``fit`` (deviance, points,
     tau_b_s, correlation inflation per term).
@@ -238,7 +239,8 @@ def axis_fit_to_dict(fit: AxisFit, sensor: str | None = None) -> dict[str, Any]:
     terms = {}
     for name in TERMS:
         t = fit.terms[name]
-        terms[name] = {"value": _finite(t.value), "lo68": _finite(t.lo68),
+        terms[name] = {"value": _finite(t.value), "estimate": _finite(t.estimate),
+                       "lo68": _finite(t.lo68),
                        "hi68": _finite(t.hi68), "lo95": _finite(t.lo95),
                        "hi95": _finite(t.hi95), "unit": units[name],
                        "identifiable": bool(t.identifiable), "method": t.method}

@@ -41,12 +41,17 @@ def have_matplotlib() -> bool:
 
 
 def model_avar(terms: Mapping[str, Any], tau: np.ndarray) -> np.ndarray:
-    """The fitted model's Allan variance at ``tau`` [s] from a report's ``terms`` block."""
+    """The fitted model's Allan variance at ``tau`` [s] from a report's ``terms`` block: every
+    term at its maximum-likelihood ``estimate`` (the curve the fit found, identified or not),
+    or, for reports without estimates, the identified values."""
     total = np.zeros_like(tau, dtype=float)
     for name, f in _TERM_AVAR.items():
         term = terms.get(name) or {}
-        value = term.get("value")
-        if value and term.get("identifiable", False):
+        if "estimate" in term:
+            value = term.get("estimate")
+        else:
+            value = term.get("value") if term.get("identifiable", False) else None
+        if value:
             total += f(float(value), tau)
     return total
 

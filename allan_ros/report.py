@@ -25,7 +25,9 @@ Report schema 1 (``report.json``; scripts rely on it, new keys may be added, non
           x | y | z | c0 ...:
             curve: {tau, dev, lo, hi, n, edf}          # lists; lo/hi = confidence bounds
             terms: {quantization, white_noise, bias_instability, random_walk, rate_ramp:
-                    {value, lo68, hi68, lo95, hi95, unit, identifiable, method}}
+                    {value, estimate, lo68, hi68, lo95, hi95, unit, identifiable, method}}
+                                     # estimate: the ML value (the fitted curve) even where
+                                     # value is an upper bound
             readoffs, short_tau_slope, record_advice, datasheet_units, discrete_time
             fit: {deviance, dof, chi2_per_dof, p_value, status: "ok" | "misfit",
                   interval_scale, tau_min_s, tau_max_s, points, tau_b_s, ...}

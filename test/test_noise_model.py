@@ -416,3 +416,20 @@ def test_goodness_of_fit_flags_a_curve_that_is_not_the_model() -> None:
     lines = fit_misfits(report)
     assert len(lines) == 1 and lines[0].startswith("gyro x: noise model misfit")
     assert summary_row(report, "in.mcap", "/imu")["status"] == "misfit: gyro x"
+
+
+def test_plotted_model_is_the_fitted_curve_even_where_terms_are_bounds() -> None:
+    # the dotted model line is the ML fit (every term at its estimate); an upper bound is not
+    # part of the curve, and dropping an unidentified estimate would draw a line below the data
+    from allan_ros.plot import model_avar as plot_model
+
+    fit = _exact_fit(white_noise=2e-4, random_walk=1e-5)
+    d = axis_fit_to_dict(fit, "gyro")["terms"]
+    tau = np.geomspace(0.01, 1e4, 30)
+    want = model_avar(tau, {n: fit.terms[n].estimate for n in TERMS})
+    np.testing.assert_allclose(plot_model(d, tau), want, rtol=1e-12)
+    d["random_walk"] = {"value": 9.0, "estimate": 0.0, "identifiable": False}
+    assert np.all(plot_model(d, tau) < want * 1.0000001)       # the bound is not drawn
+    old = {"white_noise": {"value": 2e-4, "identifiable": True},
+           "random_walk": {"value": 1e-5, "identifiable": False}}   # reports before estimates
+    np.testing.assert_allclose(plot_model(old, tau), (2e-4) ** 2 / tau)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -201,7 +202,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None) -> int:
         # Ctrl-C shuts the context down under a callback that is still publishing, or while
         # the executor builds its wait set (RCLError, or pybind11's conversion errors): that
         # is the shutdown, not a failure. Anything while the context is still up is a bug.
-        if rclpy.ok():
+        if not _shutting_down():
             raise
         print(f"shutdown: {type(exc).__name__} in a callback that was running "
               "(ignored)", file=sys.stderr)
@@ -210,7 +211,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None) -> int:
             try:
                 node.destroy_node()
             except Exception as exc:  # the same shutdown race, in the node's own teardown
-                if rclpy.ok():
+                if not _shutting_down():
                     raise
                 print(f"shutdown: {type(exc).__name__} while destroying the node (ignored)",
                       file=sys.stderr)
@@ -220,6 +221,17 @@ def run(node_factory: Callable[[], Node], args: list[str] | None) -> int:
             print(f"shutdown: {type(exc).__name__} in rclpy's shutdown (ignored)",
                   file=sys.stderr)
     return code
+
+
+def _shutting_down(wait_s: float = 1.0) -> bool:
+    """True when the context is shut down, or is within ``wait_s``: a signal handler shuts it
+    down a moment after the callback it interrupted has already failed."""
+    end = time.monotonic() + wait_s
+    while rclpy.ok():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 class StartupError(RuntimeError):
