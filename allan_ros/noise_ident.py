@@ -254,21 +254,21 @@ def ident_sums(x: np.ndarray, m: Any) -> IdentSums:
                 q[i, j] = total - 0.5 * (_dot(d[:lag], d[:lag]) + _dot(d[nd - lag:], d[nd - lag:]))
                 cnt[i] = nd - lag
             if runs >= 1:
-                out.pn[i, j], out.qn[i, j], _ = _run_sums(d, mm, total)
+                out.pn[i, j], out.qn[i, j] = _run_sums(d, mm, total)
         if runs >= 1:
             out.kn[i] = runs
     return out
 
 
-def _run_sums(d: np.ndarray, m: int, total: float) -> tuple[float, float, int]:
-    """``(sum_j S_j^2, sum_j T_j, runs)`` over the disjoint runs ``j`` of ``m`` consecutive
+def _run_sums(d: np.ndarray, m: int, total: float) -> tuple[float, float]:
+    """``(sum_j S_j^2, sum_j T_j)`` over the disjoint runs ``j`` of ``m`` consecutive
     ``d`` from the first (``S_j`` the run's sum, ``T_j`` its sum of squares); ``total`` is
     ``sum d^2``."""
     runs = d.size // m
     used = runs * m
     s = d[:used].reshape(runs, m).sum(axis=1)
     rest = d[used:]
-    return _dot(s, s), total - _dot(rest, rest), runs
+    return _dot(s, s), total - _dot(rest, rest)
 
 
 def _terms(name: str, m: np.ndarray, pairs: np.ndarray) -> np.ndarray:

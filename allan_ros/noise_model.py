@@ -437,9 +437,10 @@ class _Fitter:
 
 def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
                     thresholds: Sequence[float],
-                    free: np.ndarray) -> list[tuple[float, float]]:
+                    free: np.ndarray) -> tuple[list[tuple[float, float]], float]:
     """Profile-likelihood (lo, hi) of c_j for each deviance threshold (``free``: the other
-    coefficients refitted; the rest stay 0)."""
+    coefficients refitted; the rest stay 0), and the deviance excess of ``c_j = 0`` (the
+    likelihood-ratio statistic of the term's absence; 0 when the fit already has it at 0)."""
     phi_j = fitter.phi[:, j]
     v_scale = float(np.min(fitter.a / phi_j))  # term alone reaching the data at one point
 
@@ -480,7 +481,7 @@ def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
             except ValueError:
                 hi = v_hi
         out.append((lo, hi))
-    return out
+    return out, d0
 
 
 # ----------------------------------------------------------------------------- goodness of fit
@@ -738,14 +739,9 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
         kappas[name] = kap
         free = model_terms.copy()
         free[j] = False
-        (lo68, hi68), (lo95, hi95), (_, hi_up) = _profile_bounds(
+        ((lo68, hi68), (lo95, hi95), (_, hi_up)), d0 = _profile_bounds(
             fitter, j, c_hat, d_min, (kap * _CHI2_68, kap * _CHI2_95, kap * _CHI2_UPPER), free)
-        if c_hat[j] > 0:
-            start = c_hat.copy()
-            start[j] = 0.0
-            lr = (fitter.fit({j: 0.0}, start=start, free=free)[1] - d_min) / kap
-        else:
-            lr = 0.0
+        lr = d0 / kap
         # the likelihood ratio against the term's absence; Q and R must earn their place more
         # clearly (they trade off against N and K on the few points at the curve's ends)
         ident = bool(model_terms[j] and lr >= (_CHI2_99 if j in (0, 4) else _CHI2_95)
