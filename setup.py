@@ -1,7 +1,7 @@
 """allan_ros: an ament_python package that also installs with plain pip.
 
 * ``colcon build`` (a ROS 2 install): scripts go to ``lib/allan_ros`` (setup.cfg), package.xml,
-  the ament index marker and the config files to ``share/``.
+  the ament index marker, the config files and the launch file to ``share/``.
 * ``pip install '.[ros]'``: the same console scripts in the venv's ``bin/``; the ``ros`` extra
   pulls the ROS 2 Jazzy wheels from PyPI. Without it the numeric core and ``allan_offline`` work
   with numpy/scipy/mcap/rosbags alone.
@@ -21,6 +21,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.py"))),
     ],
     python_requires=">=3.10",
     install_requires=[

@@ -211,9 +211,11 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--no-static-detection", action="store_true",
                    help="use every gap-free stretch instead of the detected static windows")
     a.add_argument("--gyro-sigma", type=_positive, metavar="RAD_S",
-                   help="static detector: per-sample gyro noise [rad/s] (default 0.01)")
+                   help="static detector: per-sample gyro noise [rad/s] (default: learnt from "
+                   "the quietest windows of the record, in its own units)")
     a.add_argument("--accel-sigma", type=_positive, metavar="M_S2",
-                   help="static detector: per-sample accel noise [m/s^2] (default 0.05)")
+                   help="static detector: per-sample accel noise [m/s^2] (default: learnt "
+                   "from the data)")
     a.add_argument("--min-static", type=_positive, metavar="S",
                    help="static detector: shortest window used [s] (default 5)")
     a.add_argument("--max-gap-factor", type=float, default=1.5, metavar="F",

@@ -50,6 +50,7 @@ __all__ = [
     "AllanAccumulator",
     "PooledSums",
     "accumulator_bytes",
+    "max_m_for_bytes",
     "check_fs",
     "check_m",
     "m_grid",
@@ -123,6 +124,18 @@ def accumulator_bytes(fs: float, tau_max_s: float, columns: int) -> int:
     """
     m_max = max(1, int(math.floor(check_fs(fs) * tau_max_s + 1e-9)))
     return 8 * int(columns) * _capacity(m_max)[1]
+
+
+def max_m_for_bytes(max_bytes: int, columns: int) -> int:
+    """Largest ``m_max`` whose angle buffer (:func:`accumulator_bytes`) for ``columns`` columns
+    fits in ``max_bytes`` bytes (0 if not even ``m_max = 1`` fits)."""
+    per = 8 * int(columns)
+    m = max(0, int(max_bytes) // (per * 4))        # 3.75 m columns-wide, rounded down
+    while m > 0 and per * _capacity(m)[1] > max_bytes:
+        m -= 1
+    while per * _capacity(m + 1)[1] <= max_bytes:
+        m += 1
+    return m
 
 
 class AllanAccumulator:

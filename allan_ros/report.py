@@ -74,13 +74,26 @@ def safe_join(directory: str | os.PathLike[str], name: str) -> Path:
     return target
 
 
+def _process_umask() -> int:
+    """The process umask, read once at import (``os.umask`` can only be read by setting it,
+    which is not thread-safe later, when the analyzer saves from a worker thread)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _process_umask()
+
+
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically: temporary file in the same directory, fsync,
-    rename over the target, fsync of the directory (so the rename itself is durable)."""
+    rename over the target, fsync of the directory (so the rename itself is durable). The file
+    gets the mode ``open()`` would give it (0666 less the umask), not ``mkstemp``'s 0600."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

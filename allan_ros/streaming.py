@@ -15,7 +15,14 @@ from typing import Any
 import numpy as np
 
 from allan_ros.allan import AllanResult
-from allan_ros.pooling import AllanAccumulator, check_fs, check_m, m_grid
+from allan_ros.pooling import (
+    AllanAccumulator,
+    accumulator_bytes,
+    check_fs,
+    check_m,
+    m_grid,
+    max_m_for_bytes,
+)
 from allan_ros.samples import ImuSamples
 from allan_ros.segments import (
     DetectorConfig,
@@ -37,6 +44,9 @@ __all__ = [
 # ==============================================================================================
 # the streaming analyzer
 # ==============================================================================================
+_SUMS_RESERVE = 2**20
+
+
 @dataclass(frozen=True)
 class StreamingConfig:
     """Settings of :class:`StreamingAnalyzer`.
@@ -67,7 +77,19 @@ class StreamingConfig:
         Relative deviation of the median stamp step over the last ``rate_check_samples`` steps
         from ``1 / fs`` that counts as a sample-rate change. Default 0.1.
     rate_check_samples : int
-        Length of that median. Default 512.
+        Length of that median. Default 512. A rate change is accepted only when it is
+        sustained and consistent: at two checks in a row (``rate_check_samples // 4`` new steps
+        apart) the medians agree within ``rate_tolerance``, at least 90 % of the steps lie within
+        ``rate_tolerance`` of the median (dropped messages give a mixture of multiples of the
+        period, not a new rate), and the new rate is in ``[fs_min_hz, fs_max_hz]``.
+    fs_min_hz, fs_max_hz : float
+        The range of plausible sample rates [Hz] (default 0.1 to 10 000 Hz): an estimated rate
+        outside it is rejected (its samples counted in ``rejected_rate``) and estimated anew.
+    max_memory_bytes : int
+        Bound [bytes] of the two accumulators, angle buffers and per-tau sums (default
+        512 MiB). Where ``tau_max_s`` (or the largest explicit ``m``) at the stream's rate
+        would need more, the grid ends at the largest averaging factor that fits, with a
+        warning; the input can never make the analyzer allocate more.
     """
 
     fs: float | None = None
@@ -81,6 +103,9 @@ class StreamingConfig:
     fs_estimate_samples: int = 256
     rate_tolerance: float = 0.1
     rate_check_samples: int = 512
+    fs_min_hz: float = 0.1
+    fs_max_hz: float = 10_000.0
+    max_memory_bytes: int = 512 * 2**20
 
     def __post_init__(self) -> None:
         if self.fs is not None:
@@ -103,6 +128,17 @@ class StreamingConfig:
             raise ValueError(f"rate_tolerance must be in (0, 1), got {self.rate_tolerance!r}")
         if int(self.rate_check_samples) < 8:
             raise ValueError("rate_check_samples must be >= 8")
+        if not (math.isfinite(self.fs_min_hz) and math.isfinite(self.fs_max_hz)
+                and 0 < self.fs_min_hz < self.fs_max_hz):
+            raise ValueError(f"need 0 < fs_min_hz < fs_max_hz, got {self.fs_min_hz!r}, "
+                             f"{self.fs_max_hz!r}")
+        if self.fs is not None and not (self.fs_min_hz <= self.fs <= self.fs_max_hz):
+            raise ValueError(f"fs = {self.fs!r} Hz is outside [fs_min_hz, fs_max_hz] = "
+                             f"[{self.fs_min_hz:g}, {self.fs_max_hz:g}] Hz")
+        least = _SUMS_RESERVE + 2 * accumulator_bytes(1.0, 1.0, 3)
+        if int(self.max_memory_bytes) < least:
+            raise ValueError(f"max_memory_bytes must be >= {least}, got "
+                             f"{self.max_memory_bytes!r}")
 
 
 @dataclass(frozen=True)
@@ -159,7 +195,8 @@ class StreamCounters:
     stamp below / equal to the latest one (dropped). ``saturated``: at a saturation limit.
     ``gaps``: stamp steps above ``max_gap_factor / fs``. ``windows``: static windows opened
     (committed). ``static_time_s``: committed samples / fs [s]. ``rate_changes``: resets on a
-    sample-rate change.
+    sample-rate change. ``rejected_rate``: samples dropped because the rate estimated from them
+    was outside ``[fs_min_hz, fs_max_hz]``.
     """
 
     accepted: int = 0
@@ -171,6 +208,7 @@ class StreamCounters:
     windows: int = 0
     static_time_s: float = 0.0
     rate_changes: int = 0
+    rejected_rate: int = 0
 
 
 @dataclass(frozen=True)
@@ -238,6 +276,7 @@ class StreamingAnalyzer:
         self._dts = np.empty(int(cfg.rate_check_samples))
         self._dts_n = 0
         self._dts_new = 0
+        self._rate_candidate: float | None = None
         self._hold = (np.empty(0), np.empty((0, 3)), np.empty((0, 3)))
         self._hold_start = 0
         self._win: dict[str, Any] | None = None
@@ -252,6 +291,15 @@ class StreamingAnalyzer:
         self.fs = fs
         m = np.asarray(cfg.m, dtype=np.int64) if cfg.m is not None else m_grid(
             fs, cfg.tau_max_s, int(cfg.points_per_decade))
+        # 1 MiB of the budget for the per-tau sums (O(taus x axes), tens of kB)
+        m_cap = max_m_for_bytes((int(cfg.max_memory_bytes) - _SUMS_RESERVE) // 2, 3)
+        if m[-1] > m_cap:
+            m = m[m <= m_cap]
+            if cfg.m is None and (m.size == 0 or m[-1] < m_cap):
+                m = np.append(m, np.int64(m_cap))
+            self._warn(f"at {fs:.6g} Hz, tau_max_s = {cfg.tau_max_s:g} s needs more than "
+                       f"max_memory_bytes = {int(cfg.max_memory_bytes)}: the grid ends at "
+                       f"tau = {m_cap / fs:.6g} s")
         same = (self._gyro_acc is not None and self.m is not None
                 and np.array_equal(m, self.m) and self._gyro_acc.fs == fs)
         self.m = m
@@ -360,6 +408,13 @@ class StreamingAnalyzer:
             except ValueError:
                 self._warn("could not estimate the sample rate: no increasing stamps")
                 return
+            cfg = self.config
+            if not (cfg.fs_min_hz <= fs <= cfg.fs_max_hz):
+                self._counts["rejected_rate"] += int((~bad).sum())
+                self._warn(f"the stamps of {t.shape[0]} samples give {fs:.6g} Hz, outside "
+                           f"[{cfg.fs_min_hz:g}, {cfg.fs_max_hz:g}] Hz: samples dropped, "
+                           "estimating the rate anew")
+                return
             self._start(fs)
         self._process(t, g, a, bad, events)
 
@@ -390,9 +445,8 @@ class StreamingAnalyzer:
             self._dts_new += steps.size
         if self._dts_n >= size and self._dts_new >= size // 4:
             self._dts_new = 0
-            med = float(np.median(self._dts))
-            if abs(med * fs - 1.0) > cfg.rate_tolerance:
-                self._rate_change(float(t[-1]), fs, 1.0 / med, events)
+            if self._rate_changed(fs):
+                self._rate_change(float(t[-1]), fs, 1.0 / float(np.median(self._dts)), events)
                 self._feed(t, g, a, bad, events)
                 return
         flags = self._det.update_arrays(t, g, a, invalid=bad)
@@ -458,6 +512,22 @@ class StreamingAnalyzer:
             return None
         return StopEvent(t_start=w["t0"], t_end=w["t1"], gyro_mean=w["sg"] / w["n"],
                          accel_mean=w["sa"] / w["n"], n=int(w["n"]))
+
+    def _rate_changed(self, fs: float) -> bool:
+        """The rule of :class:`StreamingConfig`: a sustained, consistent new rate in range."""
+        cfg = self.config
+        tol = cfg.rate_tolerance
+        med = float(np.median(self._dts))
+        candidate, self._rate_candidate = self._rate_candidate, None
+        if abs(med * fs - 1.0) <= tol:
+            return False
+        consistent = float(np.mean(np.abs(self._dts / med - 1.0) <= tol)) >= 0.9
+        if not consistent or not (cfg.fs_min_hz <= 1.0 / med <= cfg.fs_max_hz):
+            return False
+        if candidate is not None and abs(med / candidate - 1.0) <= tol:
+            return True
+        self._rate_candidate = med
+        return False
 
     def _rate_change(self, t: float, old_fs: float, measured: float,
                      events: list[Event]) -> None:

@@ -5,9 +5,11 @@
     fs_hz: 0.0
     points_per_decade: 10
     tau_max_s: 1000.0
+    max_memory_mb: 512.0
     static_window_s: 1.0
-    gyro_noise_sigma: 0.01
-    accel_noise_sigma: 0.05
+    # detector noise scale: 0 = learnt from the data
+    gyro_noise_sigma: 0.0
+    accel_noise_sigma: 0.0
     static_threshold: 12.0
     static_hysteresis: 1.25
     min_static_s: 5.0
@@ -23,4 +25,5 @@
     max_gyro_bias_instability: 0.0
     stale_timeout_s: 2.0
     output_dir: ""
+    fit_worker: "process"
     republish_covariance: false

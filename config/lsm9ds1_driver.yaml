@@ -19,6 +19,7 @@
     angular_velocity_stddev: 0.0
     linear_acceleration_stddev: 0.0
     magnetic_field_stddev: 0.0
+    startup_timeout_s: 5.0
     diagnostics_period_s: 1.0
     sim_seed: 0
     sim_gyro_noise_density: 0.0005

@@ -607,3 +607,36 @@ def test_forced_overrun_overwrites_the_oldest_queued_samples() -> None:
     first_true = sim.popped_times[-len(r.imu)]
     assert (first_true - last_true) * 119.0 == pytest.approx(6.0, abs=0.01)  # 5 lost
     assert (r.imu.t[0] - last_stamp) * 119.0 == pytest.approx(6.0, abs=0.6)  # gap in stamps
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_start_rides_through_a_flaky_bus(seed: int) -> None:
+    """Half the transfers NACKed at power-up: start() retries with back-off and comes up (before:
+    'no LSM9DS1 answered ... check the wiring' in 98 % of the starts)."""
+    sim = SimulatedLSM9DS1(seed=seed)
+    sim.nack_probability = 0.5
+    drv = LSM9DS1Driver(sim, DriverConfig(), clock=lambda: sim.time, sleep=sim.advance)
+    attempts = drv.start(timeout_s=30.0)
+    assert drv.initialized and attempts >= 1
+    sim.nack_probability = 0.0
+    sim.advance(0.05)
+    assert len(drv.read().imu) > 0
+
+
+def test_start_gives_up_on_an_absent_device_after_the_timeout() -> None:
+    sim = SimulatedLSM9DS1(ag_address=0x6A)
+    drv = LSM9DS1Driver(sim, DriverConfig(ag_address=0x6B), clock=lambda: sim.time,
+                        sleep=sim.advance)
+    t0 = sim.time
+    with pytest.raises(DeviceNotFoundError, match="answered at I2C address 0x6B"):
+        drv.start(timeout_s=3.0)
+    assert 2.0 <= sim.time - t0 <= 3.0 + 1e-9          # retried, within the bound
+
+
+def test_start_fails_at_once_on_a_wrong_identity() -> None:
+    sim, drv = make()
+    sim.set_who_am_i(AG, 0x00)
+    t0 = sim.time
+    with pytest.raises(DeviceNotFoundError, match="read 0x00"):
+        drv.start(timeout_s=30.0)
+    assert sim.time == t0 and sim.write_log == []

@@ -200,6 +200,20 @@ def test_driver_bad_parameters_fail_at_start_in_one_line(ros, override, match) -
             Parameter("device", value="sim"), override])
 
 
+def test_bad_startup_value_exits_2_with_one_line() -> None:
+    """What ``ros2 run allan_ros lsm9ds1_driver --ros-args -p odr_hz:=2000.0`` prints."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "allan_ros.nodes.driver_node", "--ros-args",
+                          "-p", "device:=sim", "-p", "odr_hz:=2000.0"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "odr_hz=2000.0" in lines[0] and "952" in lines[0], out.stderr
+    assert "Traceback" not in out.stderr + out.stdout
+
+
 def test_driver_integer_for_a_double_and_parameters_that_act(ros) -> None:
     ctx, ex = ros
     node = driver_node(ctx, odr_hz=238)          # ``-p odr_hz:=238`` types an integer
@@ -311,9 +325,34 @@ def test_analyzer_matches_offline_analysis_and_latches(ros, tmp_path: Path) -> N
     assert fut.result().success, fut.result().message
     for name in ("imu.yaml", "report.json", "allan.csv"):
         assert (tmp_path / name).stat().st_size > 0
+
+    # ~/reset latches empty outputs: a filter joining later never gets the old fit
+    reset = late.create_client(Trigger, "allan_analyzer/reset")
+    assert reset.wait_for_service(timeout_sec=5.0)
+    fut = reset.call_async(Trigger.Request())
+    assert spin_until(ex, fut.done, 10.0) and fut.result().success
+    later = rclpy.create_node("later_filter", context=ctx)
+    after: dict[str, list] = {"curve": [], "noise": [], "cov": [], "bias": []}
+    later.create_subscription(Float64MultiArray, "allan/gyro/curve", after["curve"].append,
+                              LATCHED_QOS)
+    later.create_subscription(Float64MultiArray, "allan/gyro/noise", after["noise"].append,
+                              LATCHED_QOS)
+    later.create_subscription(Imu, "allan/noise_covariance", after["cov"].append, LATCHED_QOS)
+    later.create_subscription(Vector3Stamped, "allan/gyro_bias", after["bias"].append,
+                              LATCHED_QOS)
+    ex.add_node(later)
+    assert spin_until(ex, lambda: all(after.values()), 5.0), {k: len(v) for k, v in after.items()}
+    assert len(after["curve"]) == 1                       # only the latest, the empty one
+    assert unpack(after["curve"][0]).shape == (3, 5, 0)
+    assert np.isnan(unpack(after["noise"][0])).all()
+    assert after["cov"][0].angular_velocity_covariance[0] == -1.0       # "unknown" (Imu.msg)
+    assert after["cov"][0].linear_acceleration_covariance[0] == -1.0
+    assert np.isnan(after["bias"][0].vector.z)
+    assert node.report is None
     node.destroy_node()
     src.destroy_node()
     late.destroy_node()
+    later.destroy_node()
 
 
 def test_analyzer_diagnostics_stale_without_data_then_warn_while_collecting(ros) -> None:
@@ -394,9 +433,13 @@ def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
     probe.destroy_node()
 
 
-def test_ctrl_c_exits_cleanly_while_data_flow(ros) -> None:
-    """SIGINT (what Ctrl-C sends to ``ros2 run``) to a driver and an analyzer while messages
-    flow and the analyzer fits: exit code 0, no traceback, every time."""
+def test_signals_exit_cleanly_while_data_flow(ros, tmp_path: Path) -> None:
+    """SIGINT (what Ctrl-C sends to ``ros2 run``) and SIGTERM (what ``ros2 launch``, systemd and
+    docker stop send) to a driver and an analyzer while messages flow and the analyzer fits:
+    exit code 0, no traceback, no error log, and the analyzer's save on shutdown is written,
+    every time. ``ALLAN_ROS_SIGNAL_RUNS`` sets the number of runs (4 by default, alternating
+    the signals; the closing figures come from 20)."""
+    import os
     import signal
     import subprocess
     import sys
@@ -415,7 +458,10 @@ def test_ctrl_c_exits_cleanly_while_data_flow(ros) -> None:
     received = []
     probe.create_subscription(Imu, "imu/data_raw", received.append, 10)   # default QoS
     ex.add_node(probe)
-    for run_no in range(3):
+    runs = int(os.environ.get("ALLAN_ROS_SIGNAL_RUNS", "4"))
+    for run_no in range(runs):
+        sig = (signal.SIGINT, signal.SIGTERM)[run_no % 2]
+        out_dir = tmp_path / f"run{run_no}"
         seen["analyzer"] = 0
         received.clear()
         procs = [subprocess.Popen(
@@ -424,15 +470,95 @@ def test_ctrl_c_exits_cleanly_while_data_flow(ros) -> None:
             for mod, args in (
                 ("allan_ros.nodes.driver_node", ["-p", "device:=sim", "-p", "odr_hz:=476.0"]),
                 ("allan_ros.nodes.analyzer_node", ["-p", "publish_period_s:=0.5",
-                                                   "-p", "min_static_s:=1.0"]))]
+                                                   "-p", "min_static_s:=1.0",
+                                                   "-p", f"output_dir:={out_dir}"]))]
         try:
             # data flow to a default (reliable) subscriber, and the analyzer has results
             assert spin_until(ex, lambda: len(received) > 100 and seen["analyzer"] > 0, 60.0), (
                 run_no, len(received), seen)
         finally:
             for p in procs:
-                p.send_signal(signal.SIGINT)
+                p.send_signal(sig)
             outs = [p.communicate(timeout=60)[0] for p in procs]
         for p, out in zip(procs, outs):
-            assert p.returncode == 0, (run_no, p.args, out[-2000:])
-            assert "Traceback" not in out, (run_no, p.args, out[-2000:])
+            assert p.returncode == 0, (run_no, sig, p.args, out[-2000:])
+            assert "Traceback" not in out and "[ERROR]" not in out, (run_no, sig, out[-2000:])
+        assert (out_dir / "report.json").exists(), (run_no, sig, outs[1][-2000:])
+
+
+_PUBLISHER = r"""
+import sys, time
+import rclpy
+from rclpy.duration import Duration
+from sensor_msgs.msg import Imu
+from allan_ros.nodes.common import DRIVER_QOS, to_time
+n, fs = int(sys.argv[1]), float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node("imu_952")
+pub = node.create_publisher(Imu, "imu/data_raw", DRIVER_QOS)
+while pub.get_subscription_count() == 0:
+    rclpy.spin_once(node, timeout_sec=0.05)
+rng = __import__("numpy").random.default_rng(1)
+noise = rng.standard_normal((n, 6)) * [0.015, 0.015, 0.015, 0.06, 0.06, 0.06]
+t0 = time.monotonic()
+sent = 0
+while sent < n:                 # FIFO-like bursts at the real rate; stamps exact by index
+    due = min(n, int((time.monotonic() - t0) * fs) + 32)
+    for i in range(sent, due):
+        m = Imu()
+        m.header.stamp = to_time(100.0 + i / fs)
+        m.header.frame_id = "imu_link"
+        w, a = noise[i, :3], noise[i, 3:]
+        m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = map(float, w)
+        m.linear_acceleration.x, m.linear_acceleration.y = float(a[0]), float(a[1])
+        m.linear_acceleration.z = 9.80665 + float(a[2])
+        pub.publish(m)
+    sent = due
+    time.sleep(32 / fs)
+ok = pub.wait_for_all_acked(Duration(seconds=30))
+print("sent", sent, "acked", ok, flush=True)
+"""
+
+
+def test_analyzer_at_952_hz_loses_nothing_while_it_fits(ros) -> None:
+    """952 Hz over reliable QoS from another process while the analyzer fits every second: every
+    message arrives and is accepted (no gap), and /diagnostics keeps its 1 s period (within
+    20 %, from the messages' own stamps) while fits run on the worker thread."""
+    import subprocess
+    import sys
+
+    ctx, ex = ros
+    fs, n = 952.0, int(952 * 15)
+    node = analyzer_node(ctx, publish_period_s=1.0, min_static_s=1.0, tau_max_s=2.0, **{
+        "qos_overrides./imu/data_raw.subscription.reliability": "reliable"})
+    probe = rclpy.create_node("diag_probe", context=ctx)
+    stamps: list[float] = []
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        if any(s.name == "allan_analyzer: gyro" for s in msg.status):
+            stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+
+    probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+    ex.add_node(node)
+    ex.add_node(probe)
+    proc = subprocess.Popen([sys.executable, "-c", _PUBLISHER, str(n), str(fs)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        # the publisher ends once every message is acknowledged by the analyzer's reader;
+        # then the executor takes what is still queued in the reader's history
+        assert spin_until(ex, lambda: proc.poll() is not None, 300.0)
+        spin_until(ex, lambda: node.received >= n, 60.0)
+        node._on_batch()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        out = proc.communicate()[0]
+    assert f"sent {n} acked True" in out, out[-2000:]
+    c = node.analyzer.counters
+    assert node.received == n and c.accepted == n and c.gaps == 0, (node.received, c)
+    assert node.snapshots >= 5                 # fits ran all along (one per publish period)
+    periods = np.diff(stamps)
+    assert periods.size >= 8
+    assert np.all(np.abs(periods - 1.0) < 0.2), periods
+    node.destroy_node()
+    probe.destroy_node()

@@ -95,6 +95,7 @@ def test_colcon_build_serves_ros2_run(tmp_path: Path) -> None:
     assert shipped, "no config/*.yaml shipped"
     for cfg in shipped:
         assert (share / "config" / cfg).exists(), cfg
+    assert (share / "launch" / "allan_monitor.launch.py").exists()  # ros2 launch finds it here
 
     site = next((prefix / "lib").glob("python3*/site-packages"))
     run_env = dict(env, PYTHONPATH=f"{site}{os.pathsep}{env.get('PYTHONPATH', '')}",

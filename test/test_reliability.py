@@ -1041,3 +1041,16 @@ def test_driver_survives_faults_for_a_simulated_hour() -> None:
     assert c.bus_errors == bus.failures
     assert c.fifo_overruns == ev["overruns"] and c.stuck_events == ev["stuck"]
     assert c.reinits >= ev["resets"] + ev["stuck"]
+
+
+def test_outputs_get_the_mode_open_gives(tmp_path: Path) -> None:
+    """Atomic writes end with the umask's mode (0644 under the usual 022), like ``open()``, not
+    mkstemp's private 0600, so a rig's report is readable by the team that reads it."""
+    import stat
+
+    from allan_ros import report
+
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    written = report.atomic_write_text(tmp_path / "report.json", "{}")
+    assert stat.S_IMODE(written.stat().st_mode) == stat.S_IMODE(plain.stat().st_mode)

@@ -116,18 +116,86 @@ def test_still_rig_is_accepted() -> None:
     t, gyro, accel = mems_still(n, FS, rng)
     cfg = DetectorConfig()
     det = StaticDetector(cfg, FS)
+    assert det.decimation == 10 and det.window == 95     # ~100 Hz blocks, 1 s window
     flags = det.update(ImuSamples(t, gyro, accel))
-    w = cfg.window_samples(FS)
-    assert not flags[: w - 1].any()                    # no full window yet
-    assert flags[w - 1:].mean() > 0.999
-    stat = det.last_statistic[w - 1:]
-    # chi-square mean 3 (s_g/sigma_g)^2 + 3 (s_a/sigma_a)^2 with the configured sigmas
-    expected = 3 * (0.005 / cfg.gyro_sigma) ** 2 + 3 * (0.03 / cfg.accel_sigma) ** 2
-    assert np.median(stat) == pytest.approx(expected, rel=0.1)
+    d, w = det.decimation, det.window
+    # the first full window (w blocks) calibrates the noise scale; tests start a block later
+    first = (w + 1) * d - 1
+    assert not flags[:first].any() and flags[first]
+    assert flags[first:].mean() > 0.999
+    stat = det.last_statistic[first:]
+    # a chi-square mean of six degrees of freedom with the scale learnt from the data
+    assert np.median(stat) == pytest.approx(6.0 * (w - 1) / w, rel=0.1)
+    # the scale is the per-sample noise of the record (0.005 rad/s, 0.03 m/s^2)
+    np.testing.assert_allclose(det.noise_sigma, [0.005] * 3 + [0.03] * 3, rtol=0.1)
+    assert det.calibration_windows == int(n / d) // w
     segs = static_segments(ImuSamples(t, gyro, accel), cfg, fs=FS)
     assert len(segs) == 1
     a, b = segs[0]
-    assert a == w - 1 and b == n - cfg.trim_samples(FS)
+    assert a == first and b == n - cfg.trim_samples(FS)
+
+
+def test_fixed_sigmas_give_the_per_sample_statistic() -> None:
+    rng = np.random.default_rng(11)
+    n = int(20 * FS)
+    t, gyro, accel = mems_still(n, FS, rng)
+    cfg = DetectorConfig(gyro_sigma=0.01, accel_sigma=0.05)
+    det = StaticDetector(cfg, FS)
+    flags = det.update(ImuSamples(t, gyro, accel))
+    first = det.window * det.decimation - 1
+    assert not flags[:first].any() and flags[first:].mean() > 0.999
+    # chi-square mean 3 (s_g/sigma_g)^2 + 3 (s_a/sigma_a)^2 with the configured sigmas
+    expected = 3 * (0.005 / 0.01) ** 2 + 3 * (0.03 / 0.05) ** 2
+    assert np.median(det.last_statistic[first:]) == pytest.approx(expected, rel=0.1)
+    np.testing.assert_allclose(det.noise_sigma, [0.01] * 3 + [0.05] * 3)
+    assert det.calibration_windows == 0
+
+
+@pytest.mark.parametrize("fs", [14.9, 59.5, 119.0, 238.0, 476.0, 952.0])
+@pytest.mark.parametrize("scale", [1.0, 180.0 / np.pi, 1.0 / G], ids=["SI", "deg", "g"])
+def test_calibrated_detector_works_at_every_rate_and_unit(fs: float, scale: float) -> None:
+    """Still, then walking, then still: the same windows whatever the rate or the unit scale
+    (deg/s and g data are the SI data times 57.3 and 1/9.81)."""
+    rng = np.random.default_rng(int(fs * 10))
+    n = int(50 * fs)
+    t, gyro, accel = mems_still(n, fs, rng)
+    add_walking(t, gyro, accel, 20.0, 28.0, 1.5)
+    segs = static_segments(ImuSamples(t, gyro * scale, accel * scale), DetectorConfig(), fs=fs)
+    assert not overlaps(segs, t, 20.0, 28.0)
+    assert covered(segs, t, 0.0, 20.0) > (20.0 - 3.5) / 20.0
+    assert covered(segs, t, 28.0, 50.0) > (22.0 - 3.5) / 22.0
+    assert len(segs) == 2
+
+
+def test_calibration_ignores_motion_and_forgets_nothing_at_gaps() -> None:
+    """Motion windows do not enter the noise scale (von Neumann ratio), a gap keeps it."""
+    rng = np.random.default_rng(19)
+    fs = 100.0
+    n = int(60 * fs)
+    t, gyro, accel = mems_still(n, fs, rng)
+    add_sway(t, gyro, accel, 0.0, 30.0, 5.0, 0.2)        # the record starts moving
+    det = StaticDetector(DetectorConfig(), fs)
+    det.update(ImuSamples(t[: n // 2], gyro[: n // 2], accel[: n // 2]))
+    assert det.calibration_windows == 0                   # nothing but motion so far
+    assert not np.isfinite(det.noise_sigma).any()
+    flags = det.update(ImuSamples(t[n // 2:] + 5.0, gyro[n // 2:], accel[n // 2:]))
+    assert det.calibration_windows > 25
+    assert flags[-int(25 * fs):].all()
+    np.testing.assert_allclose(det.noise_sigma, [0.005] * 3 + [0.03] * 3, rtol=0.1)
+
+
+def test_a_dead_axis_is_left_out() -> None:
+    rng = np.random.default_rng(20)
+    fs = 100.0
+    n = int(30 * fs)
+    t, gyro, accel = mems_still(n, fs, rng)
+    gyro[:, 2] = 0.0                                      # a dead (constant) gyro axis
+    add_walking(t, gyro, accel, 12.0, 18.0, 1.5)
+    det = StaticDetector(DetectorConfig(), fs)
+    det.update(ImuSamples(t, gyro, accel))
+    assert det.noise_sigma[2] == 0.0
+    segs = static_segments(ImuSamples(t, gyro, accel), DetectorConfig(), fs=fs)
+    assert len(segs) == 2 and not overlaps(segs, t, 12.0, 18.0)
 
 
 def test_walking_bursts_are_rejected_and_stops_between_accepted() -> None:
@@ -189,14 +257,14 @@ def test_hysteresis_reduces_chatter() -> None:
     rng = np.random.default_rng(16)
     fs = 200.0
     n = 20000
-    cfg = DetectorConfig(window_s=0.1, gyro_sigma=0.01, accel_sigma=0.05, threshold=6.0,
+    cfg = DetectorConfig(window_s=0.2, gyro_sigma=0.01, accel_sigma=0.05, threshold=6.0,
                          hysteresis=1.0)
     t = np.arange(n) / fs
     gyro = 0.01 * rng.standard_normal((n, 3))
     accel = 0.05 * rng.standard_normal((n, 3)) + [0, 0, G]
     s = ImuSamples(t, gyro, accel)
     f1 = StaticDetector(cfg, fs).update(s)
-    cfg2 = DetectorConfig(window_s=0.1, gyro_sigma=0.01, accel_sigma=0.05, threshold=6.0,
+    cfg2 = DetectorConfig(window_s=0.2, gyro_sigma=0.01, accel_sigma=0.05, threshold=6.0,
                           hysteresis=1.3)
     det2 = StaticDetector(cfg2, fs)
     f2 = det2.update(s)

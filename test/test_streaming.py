@@ -330,18 +330,23 @@ def test_stop_event_is_a_bias_estimate() -> None:
     assert an.flush() == []
 
 
-def test_samples_are_held_until_the_minimum_duration() -> None:
+@pytest.mark.parametrize("sigmas", [(None, None), (0.01, 0.05)], ids=["calibrated", "fixed"])
+def test_samples_are_held_until_the_minimum_duration(sigmas) -> None:
     rng = np.random.default_rng(9)
     fs = 100.0
-    det = DetectorConfig(min_static_s=5.0, window_s=1.0)
+    det = DetectorConfig(min_static_s=5.0, window_s=1.0, gyro_sigma=sigmas[0],
+                         accel_sigma=sigmas[1])
     an = StreamingAnalyzer(StreamingConfig(fs=fs, tau_max_s=1.0, detector=det))
     t, gyro, accel = still_imu(2000, fs, rng)
     w = det.window_samples(fs)
-    need = w - 1 + det.min_samples(fs) + det.trim_samples(fs)    # 699 samples
+    # the first full window ends at sample w - 1; a calibrated detector learns its noise scale
+    # from that window and tests from the next block (one sample at 100 Hz) on
+    first = w - 1 + int(det.calibrated)
+    need = first + det.min_samples(fs) + det.trim_samples(fs)    # 699 (700) samples
     an.add(t[:need - 1], gyro[:need - 1], accel[:need - 1])
     assert an.gyro_result() is None and an.counters.static_time_s == 0
     st = an.status()
-    assert st.state == "settling" and st.held_samples == need - 1 - (w - 1)
+    assert st.state == "settling" and st.held_samples == need - 1 - first
     an.add(t[need - 1:need], gyro[need - 1:need], accel[need - 1:need])
     assert an.status().state == "static"
     assert an.gyro_accumulator.n_samples == det.min_samples(fs)
@@ -476,3 +481,96 @@ def test_reset_and_config_validation() -> None:
                 dict(max_gap_factor=0.5), dict(rate_tolerance=2.0), dict(points_per_decade=0)):
         with pytest.raises(ValueError):
             StreamingConfig(**bad)
+
+
+@pytest.mark.parametrize("odr", [14.9, 59.5, 119.0, 238.0, 476.0, 952.0])
+def test_defaults_find_the_still_chip_at_every_odr(odr: float) -> None:
+    """The simulated LSM9DS1 read by the real driver: with default settings the analyzer is
+    static within 60 s at every output data rate (a fixed 0.01 rad/s scale never was at 952 Hz,
+    where the chip's own per-sample noise is about 0.015 rad/s)."""
+    from allan_ros.lsm9ds1 import DriverConfig, LSM9DS1Driver, SimulatedLSM9DS1
+    from allan_ros.nodes.demo import ACCEL_TRUTH, GYRO_TRUTH
+
+    sim = SimulatedLSM9DS1(gyro_noise=GYRO_TRUTH, accel_noise=ACCEL_TRUTH, seed=3,
+                           mag_noise=2e-7)
+    driver = LSM9DS1Driver(sim, DriverConfig(odr_hz=odr), clock=lambda: sim.time,
+                           sleep=sim.advance)
+    an = StreamingAnalyzer(StreamingConfig(tau_max_s=10.0))
+    period = min(0.2, 0.8 * 32.0 / odr)
+    while sim.time < 60.0 and an.status().state != "static":
+        sim.advance(period)
+        imu = driver.read().imu
+        if len(imu):
+            an.add(imu.t, imu.gyro, imu.accel)
+    assert an.status().state == "static", odr
+
+
+# ------------------------------------------------------------------ hostile streams
+def test_a_stream_cannot_talk_the_analyzer_into_a_huge_rate() -> None:
+    """600 samples stamped 1 us apart first (a 1 MHz 'rate'), then good 100 Hz data: the
+    rate out of range is rejected and counted, memory stays under its bound, the good data are
+    analysed (before: a 55.9 GiB allocation attempt)."""
+    rng = np.random.default_rng(21)
+    cfg = StreamingConfig(tau_max_s=5.0, detector=DetectorConfig(min_static_s=1.0))
+    an = StreamingAnalyzer(cfg)
+    t_bad = 10.0 + np.arange(600) * 1e-6
+    g, a = still_imu(600, 100.0, rng)[1:]
+    for i in range(0, 600, 50):
+        an.add(t_bad[i:i + 50], g[i:i + 50], a[i:i + 50])
+    t, gyro, accel = still_imu(3000, 100.0, rng)
+    for i in range(0, 3000, 50):
+        an.add(11.0 + t[i:i + 50], gyro[i:i + 50], accel[i:i + 50])
+        assert an.status().memory_bytes <= cfg.max_memory_bytes
+    assert an.fs == pytest.approx(100.0, rel=1e-6)
+    assert an.counters.rejected_rate >= 512
+    assert any("outside" in w for w in an.status().warnings)
+    assert an.gyro_result() is not None
+
+
+def test_dropped_messages_are_not_a_rate_change() -> None:
+    """A 1000 Hz stream losing 7 of 8 messages at random for a while (a burst the transport
+    could not keep up with): gaps, not five spurious 'rate changes'."""
+    rng = np.random.default_rng(22)
+    fs = 1000.0
+    t, gyro, accel = still_imu(40000, fs, rng)
+    keep = np.ones(t.size, dtype=bool)
+    burst = slice(10000, 30000)
+    keep[burst] = rng.random(20000) < 1 / 8
+    an = StreamingAnalyzer(StreamingConfig(tau_max_s=1.0))
+    events = []
+    tk, gk, ak = t[keep], gyro[keep], accel[keep]
+    for i in range(0, tk.size, 100):
+        events += an.add(tk[i:i + 100], gk[i:i + 100], ak[i:i + 100])
+    assert an.counters.rate_changes == 0 and an.fs == pytest.approx(fs)
+    assert an.counters.gaps > 1000
+
+
+def test_a_sustained_rate_change_is_still_seen() -> None:
+    rng = np.random.default_rng(23)
+    t1, g1, a1 = still_imu(4000, 200.0, rng)
+    t2, g2, a2 = still_imu(4000, 100.0, rng)
+    an = StreamingAnalyzer(StreamingConfig(tau_max_s=1.0))
+    events = []
+    for t, g, a in ((t1, g1, a1), (t2 + t1[-1] + 0.01, g2, a2)):
+        for i in range(0, t.size, 100):
+            events += an.add(t[i:i + 100], g[i:i + 100], a[i:i + 100])
+    changes = [e for e in events if isinstance(e, RateChangeEvent)]
+    assert len(changes) == 1 and changes[0].measured_fs == pytest.approx(100.0, rel=0.01)
+    assert an.fs == pytest.approx(100.0, rel=1e-6)
+
+
+def test_memory_stays_under_its_bound_at_any_rate() -> None:
+    """A legitimate 8 kHz stream with tau_max_s = 1000 s would need 2.4 GB: the grid ends at the
+    longest tau that fits in max_memory_bytes, with a warning."""
+    rng = np.random.default_rng(24)
+    fs = 8000.0
+    cfg = StreamingConfig(tau_max_s=1000.0, max_memory_bytes=64 * 2**20)
+    an = StreamingAnalyzer(cfg)
+    t, gyro, accel = still_imu(2000, fs, rng)
+    an.add(t, gyro, accel)
+    assert an.fs == pytest.approx(fs)
+    assert an.status().memory_bytes <= cfg.max_memory_bytes
+    assert an.m is not None and an.m[-1] / fs < 1000.0
+    assert any("max_memory_bytes" in w for w in an.status().warnings)
+    with pytest.raises(ValueError, match="fs_min_hz"):
+        StreamingConfig(fs=20000.0)

@@ -390,6 +390,7 @@ class LSM9DS1Driver:
         self._clock = clock
         self._sleep = sleep
         self._c: dict[str, int] = DriverCounters().as_dict()
+        self._retries = int(self._cfg.retries)   # per transfer (start() raises it for a while)
         self._initialized_once = False
         self._needs_init = True
         # stamp model
@@ -435,7 +436,7 @@ class LSM9DS1Driver:
     # ------------------------------------------------------------------ transfers
     def _read(self, addr: int, reg: int, n: int) -> bytes:
         last: Exception | None = None
-        for _ in range(self._cfg.retries):
+        for _ in range(self._retries):
             try:
                 data = bytes(self._bus.read(addr, reg, n))
             except OSError as exc:
@@ -448,12 +449,12 @@ class LSM9DS1Driver:
                 continue
             return data
         raise BusError(f"I2C read of {n} byte(s) from register 0x{reg & 0x7F:02X} at address "
-                       f"0x{addr:02X} failed after {self._cfg.retries} attempt(s): {last}",
+                       f"0x{addr:02X} failed after {self._retries} attempt(s): {last}",
                        address=addr, register=reg & 0x7F) from last
 
     def _write(self, addr: int, reg: int, value: int) -> None:
         last: Exception | None = None
-        for _ in range(self._cfg.retries):
+        for _ in range(self._retries):
             try:
                 self._bus.write(addr, reg, bytes([value & 0xFF]))
                 return
@@ -461,7 +462,7 @@ class LSM9DS1Driver:
                 self._c["bus_errors"] += 1
                 last = exc
         raise BusError(f"I2C write of 0x{value:02X} to register 0x{reg:02X} at address "
-                       f"0x{addr:02X} failed after {self._cfg.retries} attempt(s): {last}",
+                       f"0x{addr:02X} failed after {self._retries} attempt(s): {last}",
                        address=addr, register=reg) from last
 
     def _who_am_i(self, addr: int, expected: int, die: str) -> None:
@@ -473,6 +474,51 @@ class LSM9DS1Driver:
             raise DeviceNotFoundError(die, addr, value, expected)
 
     # ------------------------------------------------------------------ initialisation
+    def start(self, timeout_s: float = 5.0) -> int:
+        """:meth:`initialize`, retried with exponential back-off (50 ms doubling to 1 s) for up
+        to ``timeout_s`` [s] of the driver's clock, so a flaky bus at power-up is ridden through
+        as the running driver rides through it. Each new attempt also doubles the retries per
+        transfer (``retries``, 2x, 4x, ... up to 32), since one lost transfer out of the ~30 of
+        the sequence restarts it: with half of the transfers failing, the third attempt succeeds
+        99 % of the time. A die that answers with the wrong WHO_AM_I is not an LSM9DS1: that
+        fails at once (nothing is written to it).
+
+        Returns
+        -------
+        int
+            The number of attempts it took (1 when the first succeeded).
+
+        Raises
+        ------
+        DeviceNotFoundError, BusError
+            The last failure, once ``timeout_s`` has passed without a successful start.
+        """
+        if not (math.isfinite(timeout_s) and timeout_s >= 0):
+            raise ValueError(f"timeout_s must be finite and >= 0, got {timeout_s!r}")
+        t_end = self._clock() + float(timeout_s)
+        wait = 0.05
+        attempts = 0
+        base = int(self._cfg.retries)
+        try:
+            while True:
+                attempts += 1
+                self._retries = min(max(base, 32), base << min(attempts - 1, 5))
+                try:
+                    self.initialize()
+                    return attempts
+                except DeviceNotFoundError as exc:
+                    if exc.value is not None:
+                        raise
+                    if self._clock() + wait > t_end:
+                        raise
+                except BusError:
+                    if self._clock() + wait > t_end:
+                        raise
+                self._sleep(wait)
+                wait = min(2.0 * wait, 1.0)
+        finally:
+            self._retries = base
+
     def initialize(self) -> None:
         """Reset and configure the chip (see :meth:`DriverConfig.register_values`).
 

@@ -3,8 +3,9 @@
 Subscribes ``imu/data_raw`` (sensor_msgs/Imu, sensor-data QoS). Incoming messages are buffered
 and handed in batches to :class:`allan_ros.streaming.StreamingAnalyzer` (static detection,
 pooled overlapping Allan sums in bounded memory); every ``publish_period_s`` the pooled curves
-go through :func:`allan_ros.analysis.build_report` — the function the offline tool uses — and
-the result is published, latched (RELIABLE + TRANSIENT_LOCAL, depth 1):
+go through :func:`allan_ros.analysis.build_report` — the function the offline tool uses — on
+the fit worker (:mod:`allan_ros.live_worker`, a process by default), and the result is
+published, latched (RELIABLE + TRANSIENT_LOCAL, depth 1):
 
 * ``allan/gyro/curve``, ``allan/accel/curve`` (std_msgs/Float64MultiArray, axis x field x tau)
 * ``allan/gyro/noise``, ``allan/accel/noise`` (std_msgs/Float64MultiArray, axis x term x field)
@@ -25,7 +26,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import BrokenExecutor, Future
 from pathlib import Path
 from typing import Any
 
@@ -34,11 +35,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.task import Future as RclpyFuture
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from allan_ros.analysis import AnalysisConfig, build_report
+from allan_ros import live_worker
+from allan_ros.analysis import AnalysisConfig
+from allan_ros.live_worker import make_pool
 from allan_ros.nodes.common import (
     DIAGNOSTICS_QOS,
     ERROR,
@@ -57,8 +61,8 @@ from allan_ros.nodes.common import (
     strip_help,
     to_time,
 )
-from allan_ros.nodes.messages import curve_msg, noise_msg
-from allan_ros.report import fit_misfits, write_outputs
+from allan_ros.nodes.messages import curve_msg, empty_curve_msg, empty_noise_msg, noise_msg
+from allan_ros.report import fit_misfits
 from allan_ros.segments import DetectorConfig
 from allan_ros.streaming import StopEvent, StreamingAnalyzer, StreamingConfig
 
@@ -69,11 +73,13 @@ PARAMS = [
           read_only=True),
     Param("tau_max_s", 1000.0, "largest averaging time [s]; memory grows with it (README)",
           0.01, 100000.0, read_only=True),
+    Param("max_memory_mb", 512.0, "bound of the Allan buffers [MiB]: a rate that would need more "
+          "ends the tau grid earlier (with a warning)", 4.0, 65536.0, read_only=True),
     Param("static_window_s", 1.0, "static detector window [s]", 0.01, 60.0, read_only=True),
-    Param("gyro_noise_sigma", 0.01, "detector: per-sample gyro noise [rad/s]", 1e-9, 10.0,
-          read_only=True),
-    Param("accel_noise_sigma", 0.05, "detector: per-sample accel noise [m/s^2]", 1e-9, 100.0,
-          read_only=True),
+    Param("gyro_noise_sigma", 0.0, "detector: per-sample gyro noise [rad/s]; 0 = learnt from "
+          "the data", 0.0, 10.0, read_only=True),
+    Param("accel_noise_sigma", 0.0, "detector: per-sample accel noise [m/s^2]; 0 = learnt from "
+          "the data", 0.0, 100.0, read_only=True),
     Param("static_threshold", 12.0, "detector threshold on the test statistic (static below)",
           1e-3, 1e6, read_only=True),
     Param("static_hysteresis", 1.25, "detector hysteresis factor (>= 1)", 1.0, 100.0,
@@ -102,6 +108,9 @@ PARAMS = [
     Param("stale_timeout_s", 2.0, "diagnostics go STALE after this long without data [s]",
           0.1, 3600.0),
     Param("output_dir", "", "directory for ~/save and the save on shutdown; '' = none"),
+    Param("fit_worker", "process", "where the fit and the plot run: 'process' (a worker "
+          "process, off the interpreter lock) or 'thread'", choices=("process", "thread"),
+          read_only=True),
     Param("republish_covariance", False, "republish the input on imu/data_cov with covariance "
           "diagonals from the fit", read_only=True),
 ]
@@ -110,8 +119,8 @@ PARAMS = [
 def streaming_config(values: dict[str, Any]) -> StreamingConfig:
     """The :class:`StreamingConfig` the parameters describe."""
     det = DetectorConfig(window_s=values["static_window_s"],
-                         gyro_sigma=values["gyro_noise_sigma"],
-                         accel_sigma=values["accel_noise_sigma"],
+                         gyro_sigma=values["gyro_noise_sigma"] or None,
+                         accel_sigma=values["accel_noise_sigma"] or None,
                          threshold=values["static_threshold"],
                          hysteresis=values["static_hysteresis"],
                          min_static_s=values["min_static_s"])
@@ -119,7 +128,8 @@ def streaming_config(values: dict[str, Any]) -> StreamingConfig:
         fs=values["fs_hz"] or None, points_per_decade=int(values["points_per_decade"]),
         tau_max_s=float(values["tau_max_s"]), detector=det,
         gyro_limit=values["gyro_limit"] or None, accel_limit=values["accel_limit"] or None,
-        max_gap_factor=float(values["max_gap_factor"]))
+        max_gap_factor=float(values["max_gap_factor"]),
+        max_memory_bytes=int(values["max_memory_mb"] * 2**20))
 
 
 class AllanAnalyzerNode(Node):
@@ -140,12 +150,13 @@ class AllanAnalyzerNode(Node):
         self.publish_errors = 0
         self._last_error = ""
         self._white_var: dict[str, np.ndarray] = {}
-        # the fit runs on one worker thread (see _on_publish); its result is published from
-        # the executor's thread
-        self._fit_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="allan_fit")
+        # the fit runs on one worker, a process by default (see _on_publish, live_worker); its
+        # result is published from the executor's thread
+        self._fit_pool = make_pool(str(self.values["fit_worker"]))
         self._fit_future: Future[dict[str, Any]] | None = None
         self._closing = False
         self.snapshots = 0               # curve snapshots taken (report["input"]["snapshot"])
+        self._report_accepted = -1       # samples accepted when self.report's snapshot was taken
         self.frame_id = "imu_link"       # the input's frame (REP-145), from its messages
 
         # best effort by default (it then takes any sensor publisher); QoS overrides accepted,
@@ -221,6 +232,7 @@ class AllanAnalyzerNode(Node):
                 self.get_logger().warn(
                     f"sample rate changed ({ev.old_fs:.3f} -> {ev.measured_fs:.3f} Hz): "
                     "analysis reset")
+                self._invalidate_outputs()
 
     def _publish_bias(self, ev: StopEvent) -> None:
         msg = Vector3Stamped()
@@ -231,13 +243,15 @@ class AllanAnalyzerNode(Node):
 
     # ------------------------------------------------------------------ results
     def compute_report(self) -> dict[str, Any] | None:
-        """The current report (schema 1) from the pooled sums, or None before any terms."""
-        job = self._report_job()
-        return None if job is None else job()
+        """The current report (schema 1) from the pooled sums, or None before any terms
+        (computed on the calling thread)."""
+        args = self._snapshot()
+        return None if args is None else live_worker.fit(args)
 
-    def _report_job(self) -> Callable[[], dict[str, Any]] | None:
-        """A snapshot of the curves (taken here, on the executor's thread) and the work that
-        turns it into a report (the fit: safe to run on another thread), or None."""
+    def _snapshot(self) -> live_worker.FitArgs | None:
+        """A snapshot of the curves and of what the report says about them (taken here, on the
+        executor's thread: cheap); :func:`live_worker.fit` turns it into a report on the
+        worker. None before there are curves."""
         conf = float(self.values["confidence"])
         gyro = self.analyzer.gyro_result(conf)
         accel = self.analyzer.accel_result(conf)
@@ -252,8 +266,17 @@ class AllanAnalyzerNode(Node):
         self.snapshots += 1
         meta = {"source": "live", "topic": self.topic, "counters": dict(c.__dict__),
                 "snapshot": self.snapshots}
-        curves = {"gyro": gyro, "accel": accel}
-        return lambda: build_report(curves, config=cfg, windows=windows, input_meta=meta)
+        return {"gyro": gyro, "accel": accel}, cfg, windows, meta
+
+    def _submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
+        """Run ``fn(*args)`` on the worker; a worker process that died (killed, out of memory)
+        is replaced once."""
+        try:
+            return self._fit_pool.submit(fn, *args)
+        except BrokenExecutor:
+            self.get_logger().warn("the fit worker died: starting a new one")
+            self._fit_pool = make_pool(str(self.values["fit_worker"]))
+            return self._fit_pool.submit(fn, *args)
 
     def _on_publish(self) -> None:
         """Publish a finished fit, and start the next one off the executor: the fit takes
@@ -276,17 +299,17 @@ class AllanAnalyzerNode(Node):
             else:
                 self._publish_report(report)
         try:
-            job = self._report_job()
+            args = self._snapshot()
+            if args is not None and not self._closing:
+                self._fit_future = self._submit(live_worker.fit, args)
         except Exception as exc:
             self.publish_errors += 1
             self._last_error = f"fit: {exc}"
             self.get_logger().error(self._last_error)
-            return
-        if job is not None and not self._closing:
-            self._fit_future = self._fit_pool.submit(job)
 
     def _publish_report(self, report: dict[str, Any]) -> None:
         self.report = report
+        self._report_accepted = int(report["input"]["counters"]["accepted"])
         for s in ("gyro", "accel"):
             block = report["sensors"][s]
             self.pub_curve[s].publish(curve_msg(block))
@@ -314,6 +337,7 @@ class AllanAnalyzerNode(Node):
                   ("rejected_out_of_order", c.rejected_out_of_order),
                   ("rejected_duplicate", c.rejected_duplicate), ("saturated", c.saturated),
                   ("gaps", c.gaps), ("rate_changes", c.rate_changes),
+                  ("rejected_rate", c.rejected_rate),
                   ("memory_bytes", st.memory_bytes)]
         limits = {"gyro": {"white_noise": self.values["max_gyro_noise_density"],
                            "bias_instability": self.values["max_gyro_bias_instability"]},
@@ -356,28 +380,68 @@ class AllanAnalyzerNode(Node):
         self.pub_diag.publish(diagnostic_array(self, self.diagnostics()))
 
     # ------------------------------------------------------------------ services
-    def _on_reset(self, request: Any, response: Any) -> Any:
-        self.analyzer.reset()
+    def _invalidate_outputs(self) -> None:
+        """The analysis restarted (``~/reset``, a rate change): drop the old fit and latch
+        empty outputs, so no subscriber, late joiners included, keeps a stale fit: curves with
+        no taus, NaN noise terms, covariances marked unknown (element 0 = -1, as sensor_msgs/Imu
+        defines), a NaN gyro bias."""
         self._fit_future = None          # a fit of the old data still running is dropped
         self.report = None
+        self._white_var = {}
+        self.last_stop = None
+        for s in ("gyro", "accel"):
+            self.pub_curve[s].publish(empty_curve_msg())
+            self.pub_noise[s].publish(empty_noise_msg())
+        cov = Imu()
+        cov.header.stamp = self.get_clock().now().to_msg()
+        cov.header.frame_id = self.frame_id
+        cov.orientation_covariance[0] = -1.0
+        cov.angular_velocity_covariance[0] = -1.0
+        cov.linear_acceleration_covariance[0] = -1.0
+        self.pub_cov.publish(cov)
+        bias = Vector3Stamped()
+        bias.header = cov.header
+        bias.vector.x = bias.vector.y = bias.vector.z = math.nan
+        self.pub_bias.publish(bias)
+
+    def _on_reset(self, request: Any, response: Any) -> Any:
+        self.analyzer.reset()
+        self._invalidate_outputs()
         self.publish_errors = 0
         response.success, response.message = True, "analysis reset"
         return response
 
     def save(self) -> dict[str, Path]:
-        """Write the current report into ``output_dir`` (atomically); raises on failure."""
+        """Write the current report into ``output_dir`` (atomically), on the calling thread;
+        raises on failure. The last published report is written as it is when no sample was
+        accepted since its snapshot (no refit)."""
+        return live_worker.save(*self._save_args())[1]
+
+    def _save_args(self) -> tuple[str, dict[str, Any] | None, live_worker.FitArgs | None]:
+        """What :func:`live_worker.save` needs (taken on the executor's thread): the output
+        directory and the current report, or a snapshot to fit. Raises ValueError when there is
+        nothing to save."""
         out = str(self.values["output_dir"])
         if not out:
             raise ValueError("output_dir is not set")
         self._on_batch()
-        report = self.compute_report()
-        if report is None:
+        current = self.report
+        if current is not None and self._report_accepted == self.analyzer.counters.accepted:
+            return out, current, None
+        args = self._snapshot()
+        if args is None:
             raise ValueError("no static data analysed yet")
-        return write_outputs(report, out)
+        return out, None, args
 
-    def _on_save(self, request: Any, response: Any) -> Any:
+    async def _on_save(self, request: Any, response: Any) -> Any:
+        """``~/save``: the fit and the plot run on the worker; the executor keeps taking
+        samples and publishing diagnostics while this service call waits for them."""
         try:
-            written = self.save()
+            work = self._submit(live_worker.save, *self._save_args())
+            done: RclpyFuture = RclpyFuture(executor=self.executor)
+            work.add_done_callback(lambda f: done.set_result(f))
+            finished = await done
+            written = finished.result()[1]
         except Exception as exc:
             response.success, response.message = False, f"not saved: {exc}"
             return response
@@ -386,14 +450,15 @@ class AllanAnalyzerNode(Node):
         return response
 
     def destroy_node(self) -> None:
-        """Save on shutdown when ``output_dir`` is set, then destroy."""
+        """Save on shutdown when ``output_dir`` is set (the last report as it is when it is
+        current, else a fresh fit, on the worker), close the worker, then destroy."""
         self._closing = True
-        self._fit_pool.shutdown(wait=True, cancel_futures=True)
         if self.values.get("output_dir"):
             try:
-                self.save()
+                self._submit(live_worker.save, *self._save_args()).result()
             except Exception as exc:
                 self.get_logger().warn(f"no save on shutdown: {exc}")
+        self._fit_pool.shutdown(wait=True, cancel_futures=True)
         super().destroy_node()
 
 

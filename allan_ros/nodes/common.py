@@ -34,23 +34,29 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+#: History depth of the IMU topics: 5 s at 952 Hz. The driver publishes up to 32 samples per
+#: FIFO drain, and a busy Raspberry-Pi-class computer can deschedule a subscriber's executor for
+#: longer than the 0.5 s that a depth of 500 covers at 952 Hz (measured: 140 of 14 280 messages
+#: lost at depth 500 on this 2-core machine with a load of 5); every lost message is a gap in the
+#: Allan record. About 2 MB of history per endpoint.
+IMU_DEPTH = 5000
+
 #: The sensor-data profile (best effort, volatile: compatible with every sensor publisher and
-#: subscriber that uses ``qos_profile_sensor_data``) but with a history deep enough for a whole
-#: FIFO burst: the driver publishes up to 32 samples per drain, and a depth of 5 would drop
-#: most of them at a subscriber whose executor is a moment late — gaps in an Allan record.
+#: subscriber that uses ``qos_profile_sensor_data``) but with a history of :data:`IMU_DEPTH`
+#: instead of 5.
 SENSOR_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=500,
+    depth=IMU_DEPTH,
     reliability=qos_profile_sensor_data.reliability,
     durability=qos_profile_sensor_data.durability,
 )
-#: What the driver publishes with: reliable, volatile, depth 500. A reliable writer serves both
-#: kinds of reader, so a ``qos_profile_sensor_data`` subscriber and a default (reliable, depth
-#: 10) one such as imu_tools' filters both receive it; users may override it per topic
-#: (``qos_overrides./imu/data_raw.publisher.reliability`` etc.).
+#: What the driver publishes with: reliable, volatile, :data:`IMU_DEPTH`. A reliable writer
+#: serves both kinds of reader, so a ``qos_profile_sensor_data`` subscriber and a default
+#: (reliable, depth 10) one such as imu_tools' filters both receive it; users may override it
+#: per topic (``qos_overrides./imu/data_raw.publisher.reliability`` etc.).
 DRIVER_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=500,
+    depth=IMU_DEPTH,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
@@ -186,7 +192,8 @@ def diagnostic_array(node: Node, statuses: Sequence[DiagnosticStatus]) -> Diagno
 
 
 def run(node_factory: Callable[[], Node], args: list[str] | None) -> int:
-    """The Jazzy main(): init, build, spin, clean shutdown; non-zero when the node cannot start."""
+    """The Jazzy main(): init, build, spin, clean shutdown (exit 0 on SIGINT/SIGTERM); exit code
+    2 with one line on stderr when the node cannot start (a bad parameter, no device)."""
     rclpy.init(args=args)
     node = None
     code = 0
@@ -197,7 +204,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None) -> int:
         pass
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        code = 1
+        code = 2
     except Exception as exc:
         # Ctrl-C shuts the context down under a callback that is still publishing, or while
         # the executor builds its wait set (RCLError, or pybind11's conversion errors): that

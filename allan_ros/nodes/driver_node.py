@@ -77,6 +77,8 @@ PARAMS = [
     Param("linear_acceleration_stddev", 0.0, "accel noise per sample [m/s^2] for the covariance "
           "diagonal; 0 = unknown", 0.0, 100.0),
     Param("magnetic_field_stddev", 0.0, "mag noise per sample [T]; 0 = unknown", 0.0, 1.0),
+    Param("startup_timeout_s", 5.0, "retry the start-up (with back-off) this long before "
+          "giving up [s]", 0.0, 600.0, read_only=True),
     Param("diagnostics_period_s", 1.0, "period of /diagnostics [s]", 0.1, 60.0, read_only=True),
     Param("sim_seed", 0, "simulated chip: random seed", 0, 2**31 - 1, read_only=True),
     Param("sim_gyro_noise_density", 5.0e-4, "sim: gyro white noise N [rad/s/sqrt(Hz)]",
@@ -168,12 +170,18 @@ class LSM9DS1DriverNode(Node):
             f"LSM9DS1 {self.device} AG@0x{cfg.ag_address:02X} M@0x{cfg.mag_address:02X}"
             + (f" /dev/i2c-{self.values['i2c_bus']}" if self.device == "i2c" else ""))
         self.driver = LSM9DS1Driver(self.bus, cfg, clock=self._now, sleep=time.sleep)
+        timeout = float(self.values["startup_timeout_s"])
         try:
-            self.driver.initialize()
+            attempts = self.driver.start(timeout)
         except DeviceNotFoundError as exc:
-            raise StartupError(str(exc)) from exc
+            raise StartupError(f"{exc} (gave up after {timeout:g} s of retries)"
+                               if exc.value is None else str(exc)) from exc
         except LSM9DS1Error as exc:
-            raise StartupError(f"LSM9DS1 not reachable at start: {exc}") from exc
+            raise StartupError(f"LSM9DS1 not reachable at start within {timeout:g} s: "
+                               f"{exc}") from exc
+        if attempts > 1:
+            self.get_logger().warn(f"the LSM9DS1 answered after {attempts} start attempts "
+                                   "(a flaky bus?)")
 
         over = QoSOverridingOptions.with_default_policies()
         self.pub_imu = self.create_publisher(Imu, "imu/data_raw", DRIVER_QOS,

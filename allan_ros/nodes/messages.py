@@ -98,6 +98,19 @@ def noise_msg(sensor_block: Mapping[str, Any]) -> Float64MultiArray:
                                                   ("field:" + ",".join(TERM_FIELDS), 7)])
 
 
+def empty_curve_msg() -> Float64MultiArray:
+    """``allan/<sensor>/curve`` with no taus (what ``~/reset`` latches: no curve yet)."""
+    return _array_msg(np.empty((3, 5, 0)), [("axis:x,y,z", 3),
+                                            ("field:" + ",".join(CURVE_FIELDS), 5), ("tau", 0)])
+
+
+def empty_noise_msg() -> Float64MultiArray:
+    """``allan/<sensor>/noise`` with every number NaN (no fit yet)."""
+    return _array_msg(np.full((3, 5, 7), np.nan), [("axis:x,y,z", 3),
+                                                   ("term:" + ",".join(TERMS), 5),
+                                                   ("field:" + ",".join(TERM_FIELDS), 7)])
+
+
 def unpack(msg: Float64MultiArray) -> np.ndarray:
     """Reshape a Float64MultiArray by its layout (what a consumer does)."""
     shape = [d.size for d in msg.layout.dim]

@@ -1,0 +1,55 @@
+"""Driver + analyzer on one rig: ``ros2 launch allan_ros allan_monitor.launch.py``.
+
+Starts ``lsm9ds1_driver`` and ``allan_analyzer`` with the shipped ``config/*.yaml``; the analyzer
+subscribes to the driver's ``imu/data_raw``. Arguments:
+
+* ``device`` — ``i2c`` (a real LSM9DS1, default) or ``sim`` (the register-level simulated chip);
+* ``odr_hz`` — accel+gyro output data rate [Hz]: 14.9, 59.5, 119 (default), 238, 476 or 952;
+* ``output_dir`` — where ``~/save`` and the save on shutdown write ``imu.yaml``,
+  ``report.json``, ``allan.csv`` and ``allan.png`` ('' = no files, the default).
+
+Example: ``ros2 launch allan_ros allan_monitor.launch.py device:=sim odr_hz:=952.0
+output_dir:=/tmp/allan``.
+"""
+
+from __future__ import annotations
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+
+
+def generate_launch_description() -> LaunchDescription:
+    """The launch description: three arguments, two nodes."""
+    config = os.path.join(get_package_share_directory("allan_ros"), "config")
+    device = LaunchConfiguration("device")
+    odr_hz = LaunchConfiguration("odr_hz")
+    output_dir = LaunchConfiguration("output_dir")
+    return LaunchDescription([
+        DeclareLaunchArgument("device", default_value="i2c", choices=["i2c", "sim"],
+                              description="'i2c' (a real LSM9DS1) or 'sim' (simulated chip)"),
+        DeclareLaunchArgument("odr_hz", default_value="119.0",
+                              description="accel+gyro output data rate [Hz]: 14.9, 59.5, 119, "
+                                          "238, 476 or 952"),
+        DeclareLaunchArgument("output_dir", default_value="",
+                              description="directory for ~/save and the save on shutdown "
+                                          "('' = none)"),
+        Node(
+            package="allan_ros", executable="lsm9ds1_driver", name="lsm9ds1_driver",
+            output="screen",
+            parameters=[os.path.join(config, "lsm9ds1_driver.yaml"),
+                        {"device": ParameterValue(device, value_type=str),
+                         "odr_hz": ParameterValue(odr_hz, value_type=float)}],
+        ),
+        Node(
+            package="allan_ros", executable="allan_analyzer", name="allan_analyzer",
+            output="screen",
+            parameters=[os.path.join(config, "allan_analyzer.yaml"),
+                        {"output_dir": ParameterValue(output_dir, value_type=str)}],
+        ),
+    ])

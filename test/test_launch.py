@@ -1,0 +1,98 @@
+"""launch/allan_monitor.launch.py: its nodes, arguments and configs match the package.
+
+The ``launch`` packages are not on PyPI, so the file is checked statically (executables, shipped
+configs, arguments that are parameters of the node they feed); where ``launch_ros`` is installed
+the description is also built and its actions inspected.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / "launch" / "allan_monitor.launch.py"
+
+
+def _console_scripts() -> set[str]:
+    text = (ROOT / "setup.py").read_text()
+    return set(re.findall(r'"(\w+) = allan_ros\.', text))
+
+
+def _node_calls() -> list[ast.Call]:
+    tree = ast.parse(LAUNCH.read_text())
+    return [n for n in ast.walk(tree)
+            if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "Node"]
+
+
+def _kw(call: ast.Call, name: str) -> ast.expr:
+    return next(k.value for k in call.keywords if k.arg == name)
+
+
+def _param_names(module: str) -> set[str]:
+    """Parameter names of a node module, read from its PARAMS table without importing rclpy."""
+    text = (ROOT / "allan_ros" / "nodes" / f"{module}.py").read_text()
+    return set(re.findall(r'Param\("(\w+)"', text))
+
+
+def test_launch_nodes_are_the_package_executables_with_the_shipped_configs() -> None:
+    calls = _node_calls()
+    exes = {ast.literal_eval(_kw(c, "executable")) for c in calls}
+    assert exes == {"lsm9ds1_driver", "allan_analyzer"}
+    assert exes <= _console_scripts()
+    text = LAUNCH.read_text()
+    for exe in exes:
+        assert f'"{exe}.yaml"' in text
+        assert (ROOT / "config" / f"{exe}.yaml").exists()
+
+
+def test_launch_arguments_are_parameters_of_the_node_they_feed() -> None:
+    tree = ast.parse(LAUNCH.read_text())
+    declared = {ast.literal_eval(n.args[0]) for n in ast.walk(tree)
+                if isinstance(n, ast.Call) and getattr(n.func, "id", None)
+                == "DeclareLaunchArgument"}
+    assert declared == {"device", "odr_hz", "output_dir"}
+    module = {"lsm9ds1_driver": "driver_node", "allan_analyzer": "analyzer_node"}
+    fed: set[str] = set()
+    for call in _node_calls():
+        exe = ast.literal_eval(_kw(call, "executable"))
+        overrides = [d for d in ast.walk(_kw(call, "parameters")) if isinstance(d, ast.Dict)]
+        names = {ast.literal_eval(k) for d in overrides for k in d.keys if k is not None}
+        assert names <= _param_names(module[exe]), (exe, names)
+        fed |= names
+    assert fed == declared
+    # the defaults are values the nodes accept
+    defaults = {ast.literal_eval(n.args[0]): ast.literal_eval(_kw(n, "default_value"))
+                for n in ast.walk(tree) if isinstance(n, ast.Call)
+                and getattr(n.func, "id", None) == "DeclareLaunchArgument"}
+    assert defaults["device"] in ("i2c", "sim")
+    from allan_ros.lsm9ds1.registers import GYRO_ODR_CODES
+
+    assert float(defaults["odr_hz"]) in GYRO_ODR_CODES
+
+
+@pytest.mark.skipif(importlib.util.find_spec("launch_ros") is None,
+                    reason="launch_ros is not installed (not on PyPI; a ROS 2 install has it)")
+def test_launch_description_builds(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    share = tmp_path / "share" / "allan_ros"
+    (share / "config").mkdir(parents=True)
+    for cfg in (ROOT / "config").glob("*.yaml"):
+        (share / "config" / cfg.name).write_text(cfg.read_text())
+    index = tmp_path / "share" / "ament_index" / "resource_index" / "packages"
+    index.mkdir(parents=True)
+    (index / "allan_ros").write_text("")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path))
+    spec = importlib.util.spec_from_file_location("allan_monitor_launch", LAUNCH)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    from launch_ros.actions import Node
+
+    desc = mod.generate_launch_description()
+    nodes = [e for e in desc.entities if isinstance(e, Node)]
+    assert len(nodes) == 2
+    assert {a.name for a in desc.get_launch_arguments()} == {"device", "odr_hz", "output_dir"}
