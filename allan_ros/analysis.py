@@ -26,12 +26,12 @@ import numpy as np
 
 from allan_ros import __version__
 from allan_ros.allan import AllanResult, tau_grid
-from allan_ros.noise_model import fit_result
+from allan_ros.fit_range import fit_in_range
 from allan_ros.noise_outputs import axis_fit_to_dict, discrete_time, kalibr_block
 from allan_ros.pooling import pooled_oavar
 from allan_ros.report import SCHEMA_VERSION
 from allan_ros.samples import ImuSamples
-from allan_ros.segments import DetectorConfig, static_segments
+from allan_ros.segments import DetectorConfig, estimate_fs, stamp_resolution, static_segments
 
 AXES = ("x", "y", "z")
 UNITS = {"gyro": "rad/s", "accel": "m/s^2"}
@@ -62,6 +62,12 @@ class AnalysisConfig:
         Topic written into ``imu.yaml``.
     fs : float or None
         Sample rate [Hz]; None estimates it from the median stamp step.
+    fit_tau_min_s, fit_tau_max_s : float or None
+        Averaging times [s] the noise model is fitted between; None: from the data (the
+        short-tau region shaped by the sensor's filter left out, :mod:`allan_ros.fit_range`)
+        and no upper limit.
+    fit_auto_range : bool
+        Leave the filter-shaped short-tau points out automatically (default True).
     """
 
     taus: Any = 10
@@ -72,15 +78,14 @@ class AnalysisConfig:
     kalibr_mode: str = "max"
     rostopic: str = "/imu/data_raw"
     fs: float | None = None
+    fit_tau_min_s: float | None = None
+    fit_tau_max_s: float | None = None
+    fit_auto_range: bool = True
 
 
-def estimate_rate(t: np.ndarray) -> float:
-    """Nominal sample rate [Hz] from the median positive stamp step."""
-    dt = np.diff(np.asarray(t, dtype=float))
-    dt = dt[np.isfinite(dt) & (dt > 0)]
-    if dt.size == 0:
-        raise ValueError("cannot estimate the sample rate: fewer than two increasing stamps")
-    return float(1.0 / np.median(dt))
+#: The nominal sample rate [Hz] of a record's stamps (:func:`allan_ros.segments.estimate_fs`,
+#: a least-squares fit of stamp against sample index).
+estimate_rate = estimate_fs
 
 
 def allan_results(samples: ImuSamples, config: AnalysisConfig,
@@ -129,8 +134,38 @@ def analyze(samples: ImuSamples, config: AnalysisConfig | None = None, *,
     if progress:
         progress("fitting the noise model")
     report = build_report(results, config=config, windows=windows, input_meta=input_meta)
+    stamps = stamp_check(samples.t, results["gyro"].fs)
+    report["input"]["stamps"] = stamps
+    if stamps["note"]:
+        report["input"].setdefault("warnings", []).append(stamps["note"])
     report["analysis"]["compute_time_s"] = time.perf_counter() - t0
     return report
+
+
+def stamp_check(t: np.ndarray, fs_used: float) -> dict[str, Any]:
+    """What the stamps say about the rate: the least-squares rate, the median-step rate, the
+    stamps' resolution, and a note when they are rounded coarser than 1 % of a period (the
+    steps then vary by whole resolution units, and a median step would be that far off)."""
+    tt = np.asarray(t, dtype=np.float64)
+    try:
+        fitted = estimate_fs(tt)
+    except ValueError:
+        fitted = float("nan")
+    dt = np.diff(tt[np.isfinite(tt)])
+    dt = dt[dt > 0]
+    median = float(1.0 / np.median(dt)) if dt.size else float("nan")
+    res = stamp_resolution(tt)
+    period = 1.0 / fs_used
+    uneven = dt.size > 1 and float(np.ptp(dt[dt < 1.5 * period])) > 1e-9 * period
+    rounded = res is not None and res > 0.01 * period and uneven
+    note = None
+    if rounded and res is not None:
+        note = (f"stamps are rounded to {res:g} s, {100 * res / period:.0f} % of the "
+                f"{period:.6g} s period: the rate comes from a least-squares fit of stamp vs "
+                f"sample index ({fitted:.6g} Hz; the median step gives {median:.6g} Hz); "
+                "short-tau values carry the rounding as noise")
+    return {"rate_hz": fs_used, "least_squares_rate_hz": fitted, "median_step_rate_hz": median,
+            "resolution_s": res, "rounded": bool(rounded), "note": note}
 
 
 def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
@@ -149,7 +184,10 @@ def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
     for sensor, res in results.items():
         fs = res.fs
         fit_sensor = sensor if sensor in ("gyro", "accel") else "data"
-        axis_fits = fit_result(res, sensor=fit_sensor)
+        axis_fits, ranges = fit_in_range(res, sensor=fit_sensor,
+                                         tau_min_s=config.fit_tau_min_s,
+                                         tau_max_s=config.fit_tau_max_s,
+                                         auto=config.fit_auto_range)
         fits[sensor] = axis_fits
         dev = res.dev if res.dev.ndim == 2 else res.dev[:, None]
         lo = res.lo if res.lo.ndim == 2 else res.lo[:, None]
@@ -163,6 +201,7 @@ def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
                           "n": res.n, "edf": edf[:, i]},
             }
             ax.update(axis_fit_to_dict(axis_fits[i], fit_sensor))
+            ax["fit_range"] = ranges[i].to_dict()
             ax["discrete_time"] = discrete_time(axis_fits[i], res.fs)
             axes[name] = ax
         sensors[sensor] = {"unit": units.get(sensor, "input units"), "axes": axes}

@@ -118,6 +118,9 @@ class Options:
     accel_sigma: float | None = None
     min_static: float | None = None
     max_gap_factor: float = 1.5
+    fit_tau_min: float | None = None
+    fit_tau_max: float | None = None
+    fit_auto_range: bool = True
     rostopic: str | None = None
     plot: bool = True
     json: bool = False
@@ -218,6 +221,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "from the data)")
     a.add_argument("--min-static", type=_positive, metavar="S",
                    help="static detector: shortest window used [s] (default 5)")
+    a.add_argument("--fit-tau-min", type=_positive, metavar="S",
+                   help="fit the noise model from this tau [s] on (default: from the data, "
+                   "leaving out the short taus a sensor's low-pass filter shapes)")
+    a.add_argument("--fit-tau-max", type=_positive, metavar="S",
+                   help="fit the noise model up to this tau [s] (default: every tau)")
+    a.add_argument("--no-auto-fit-range", action="store_true",
+                   help="fit every tau (no automatic exclusion of filter-shaped short taus)")
     a.add_argument("--max-gap-factor", type=float, default=1.5, metavar="F",
                    help="a stamp step above F nominal periods is a gap that splits a window "
                         "(default 1.5)")
@@ -242,6 +252,10 @@ def options_from_args(args: argparse.Namespace) -> Options:
         raise UsageError(f"--confidence must be in (0, 1), got {args.confidence}")
     if not (args.max_gap_factor > 1.0):
         raise UsageError(f"--max-gap-factor must be > 1, got {args.max_gap_factor}")
+    if args.fit_tau_min is not None and args.fit_tau_max is not None \
+            and not args.fit_tau_min < args.fit_tau_max:
+        raise UsageError(f"--fit-tau-min ({args.fit_tau_min} s) must be below --fit-tau-max "
+                         f"({args.fit_tau_max} s)")
     topics: tuple[str, ...] | None = None
     if args.all_topics or (args.topic and "*" in args.topic):
         topics = ("*",)
@@ -254,7 +268,9 @@ def options_from_args(args: argparse.Namespace) -> Options:
         confidence=args.confidence, kalibr_mode=args.kalibr_mode,
         detect_static=not args.no_static_detection, gyro_sigma=args.gyro_sigma,
         accel_sigma=args.accel_sigma, min_static=args.min_static,
-        max_gap_factor=args.max_gap_factor, rostopic=args.rostopic, plot=not args.no_plot,
+        max_gap_factor=args.max_gap_factor, fit_tau_min=args.fit_tau_min,
+        fit_tau_max=args.fit_tau_max, fit_auto_range=not args.no_auto_fit_range,
+        rostopic=args.rostopic, plot=not args.no_plot,
         json=args.json, quiet=args.quiet,
         progress="never" if args.quiet else ("always" if args.progress else "auto"),
     )
@@ -282,7 +298,9 @@ def analysis_config(opts: Options, rostopic: str | None = None) -> Any:
     return AnalysisConfig(taus=opts.taus, detect_static=opts.detect_static,
                           detector=DetectorConfig(**det), max_gap_factor=opts.max_gap_factor,
                           confidence=opts.confidence, kalibr_mode=opts.kalibr_mode,
-                          fs=opts.rate, **kw)
+                          fs=opts.rate, fit_tau_min_s=opts.fit_tau_min,
+                          fit_tau_max_s=opts.fit_tau_max, fit_auto_range=opts.fit_auto_range,
+                          **kw)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -741,6 +759,7 @@ def _notes(report: Mapping[str, Any], display: str, topic: str) -> list[str]:
     timing = inp.get("timing", {})
     where = f"{display} {topic}".strip()
     out = [f"{PROG}: warning: {where}: lost data: {note}" for note in inp.get("lost") or []]
+    out += [f"{PROG}: warning: {where}: {w}" for w in inp.get("warnings") or []]
     if timing.get("n_gaps"):
         out.append(f"{PROG}: note: {where}: {timing['n_gaps']} gap(s) in the stamps; windows "
                    "are split there (no interpolation)")

@@ -22,7 +22,7 @@ from allan_ros.allan import AllanResult
 from allan_ros.analysis import AnalysisConfig, build_report
 from allan_ros.report import write_outputs
 
-__all__ = ["WORKER_KINDS", "fit", "make_pool", "save"]
+__all__ = ["WORKER_KINDS", "fit", "fit_and_save", "make_pool", "save", "stop_pool"]
 
 WORKER_KINDS = ("process", "thread")
 
@@ -50,6 +50,35 @@ def fit(args: FitArgs) -> dict[str, Any]:
     """The report (schema 1) of a snapshot ``(curves, config, windows, input_meta)``."""
     curves, config, windows, meta = args
     return build_report(curves, config=config, windows=windows, input_meta=meta)
+
+
+def fit_and_save(args: FitArgs, out_dir: str) -> tuple[dict[str, Any], str | None]:
+    """:func:`fit`, then, with ``out_dir`` set, the output set written there (the analyzer's
+    save after every fit). Returns the report and why the files could not be written (None:
+    written, or no ``out_dir``): a full disk must not cost the published fit."""
+    report = fit(args)
+    if not out_dir:
+        return report, None
+    try:
+        write_outputs(report, out_dir)
+    except Exception as exc:  # reported by the node, the fit is still good
+        return report, f"{type(exc).__name__}: {exc}"
+    return report, None
+
+
+def stop_pool(pool: Executor) -> None:
+    """Close ``pool`` without waiting for a job in progress: a worker process is terminated
+    (its output files are written atomically, so the previous complete set stays), a worker
+    thread is left to finish its job."""
+    procs = []
+    if isinstance(pool, ProcessPoolExecutor):
+        # no public way to stop a running job; _processes (stable since Python 3.2) is cleared
+        # by shutdown(), so it is read first
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
 
 
 def save(out_dir: str, report: Mapping[str, Any] | None,

@@ -100,7 +100,9 @@ def kalibr_block(gyro_fits: Sequence[AxisFit], accel_fits: Sequence[AxisFit], fs
             notes.append(f"{key} uses the 95 % upper bound on axis {ax}: the record does not "
                          f"identify the {name.replace('_', ' ')}{tail}")
     out["rostopic"] = str(rostopic)
-    out["update_rate"] = float(fs)
+    # the rate to the ppm (6 significant digits) the stamps of a record determine, not the
+    # float noise of a least-squares fit (10.000000000009095)
+    out["update_rate"] = float(f"{float(fs):.6g}")
     out["notes"] = notes
     return out
 

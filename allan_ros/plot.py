@@ -1,7 +1,8 @@
 """``allan.png``: the Allan deviation plot of a report (matplotlib is an optional extra).
 
 Log-log, one panel per sensor, each axis with its confidence band, the fitted IEEE 952 model
-and each identified term's asymptote (dashed), and the classic read-off points marked.
+and each identified term's asymptote (dashed), the classic read-off points marked, and the
+averaging times left out of the fit (``fit_range``) greyed out.
 """
 
 from __future__ import annotations
@@ -60,6 +61,14 @@ def render_png(report: Mapping[str, Any], *, dpi: int = 110) -> bytes | None:
     """The plot as PNG bytes, or None when matplotlib is missing."""
     if not have_matplotlib():
         return None
+    fig = build_figure(report, dpi=dpi)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def build_figure(report: Mapping[str, Any], *, dpi: int = 110) -> Any:
+    """The matplotlib Figure of :func:`render_png` (needs matplotlib)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -98,18 +107,40 @@ def render_png(report: Mapping[str, Any], *, dpi: int = 110) -> bytes | None:
                                   lw=0.7, alpha=0.6)
             for name, value in (axd.get("readoffs") or {}).items():
                 t0 = _READOFF_TAU.get(name)
-                if value and t0 and len(tau) and tau[0] <= t0 <= tau[-1]:
+                known = (terms.get(name) or {}).get("identifiable", False)
+                # a read-off of a term the record does not resolve would float far from
+                # every line: only the identified terms are marked
+                if value and t0 and known and len(tau) and tau[0] <= t0 <= tau[-1]:
                     y = math.sqrt(float(_TERM_AVAR[name](float(value), np.array([t0]))[0]))
                     ax.plot([t0], [y], "o", mfc="none", color=color, ms=6)
+        _shade_fit_range(ax, block)
         ax.set_xlabel("averaging time tau [s]")
         ax.set_ylabel(f"Allan deviation [{unit}]")
         ax.set_title(f"{sensor}: overlapping ADEV, {_conf(report)} bands; model dotted, "
                      "terms dashed", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    return buf.getvalue()
+    return fig
+
+
+def _shade_fit_range(ax: Any, block: Mapping[str, Any]) -> None:
+    """Grey out the averaging times the noise model was not fitted on (every axis's
+    ``fit_range``; where the axes differ, the widest excluded span)."""
+    taus = [t for axd in block.get("axes", {}).values() for t in axd["curve"]["tau"]]
+    if not taus:
+        return
+    t0, t1 = min(taus), max(taus)
+    ranges = [axd.get("fit_range") or {} for axd in block.get("axes", {}).values()]
+    lows = [r["tau_min_s"] for r in ranges if r.get("tau_min_s")]
+    highs = [r["tau_max_s"] for r in ranges if r.get("tau_max_s")]
+    sources = {r.get("source") for r in ranges if r.get("tau_min_s") or r.get("tau_max_s")}
+    label = "not fitted" + (" (filter-shaped)" if any(str(x).startswith("auto")
+                                                       for x in sources) else "")
+    if lows and max(lows) > t0:
+        ax.axvspan(t0, max(lows), color="0.5", alpha=0.12, lw=0, label=label)
+        label = "_nolegend_"
+    if highs and min(highs) < t1:
+        ax.axvspan(min(highs), t1, color="0.5", alpha=0.12, lw=0, label=label)
 
 
 def _conf(report: Mapping[str, Any]) -> str:

@@ -39,17 +39,67 @@ __all__ = [
     "SegmentTracker",
     "StaticDetector",
     "estimate_fs",
+    "stamp_resolution",
     "static_segments",
 ]
 
 
 def estimate_fs(t: np.ndarray) -> float:
-    """Nominal sample rate [Hz] from the median positive, finite stamp step of ``t`` [s]."""
-    dt = np.diff(np.asarray(t, dtype=np.float64).reshape(-1))
-    dt = dt[np.isfinite(dt) & (dt > 0)]
+    """Nominal sample rate [Hz] from the stamps ``t`` [s]: a least-squares fit of stamp against
+    sample index.
+
+    Each increasing, finite stamp gets the index of the one before plus the whole number of
+    periods its step spans (so a gap of a few samples is not a period), the period coming from
+    the median step and then from the fit itself (twice). Unlike the median step, the fit is
+    not fooled by rounded stamps: stamps of a 9.862 Hz sensor rounded to 10 ms have a median
+    step of exactly 0.1 s (10 Hz, 1.4 % off), the fit gives 9.862 Hz. Duplicated,
+    out-of-order and non-finite stamps are ignored.
+    """
+    tt = np.asarray(t, dtype=np.float64).reshape(-1)
+    tt = tt[np.isfinite(tt)]
+    if tt.size >= 2:
+        keep = np.empty(tt.size, dtype=bool)
+        keep[0] = True
+        keep[1:] = tt[1:] > np.maximum.accumulate(tt)[:-1]   # strictly above all before
+        tt = tt[keep]
+    dt = np.diff(tt)
     if dt.size == 0:
         raise ValueError("cannot estimate the sample rate: fewer than two increasing stamps")
-    return float(1.0 / np.median(dt))
+    period = float(np.median(dt))
+    if dt.size < 2:
+        return 1.0 / period
+    x = tt - tt[0]
+    for _ in range(3):
+        steps = np.maximum(1.0, np.rint(dt / period))
+        k = np.concatenate(([0.0], np.cumsum(steps)))
+        kc = k - k.mean()
+        den = float(kc @ kc)
+        if den <= 0:
+            break
+        fitted = float(kc @ (x - x.mean())) / den
+        if not (math.isfinite(fitted) and fitted > 0):
+            break
+        period = fitted
+    return 1.0 / period
+
+
+def stamp_resolution(t: np.ndarray) -> float | None:
+    """The coarsest power-of-ten step [s] (1 s down to 1 us) that every stamp is a whole
+    multiple of (to 1e-6 of it), or None when the stamps are finer than 1 us (not rounded)."""
+    tt = np.asarray(t, dtype=np.float64).reshape(-1)
+    tt = tt[np.isfinite(tt)]
+    if tt.size < 2:
+        return None
+    # float64 stamps of epoch seconds carry ~2e-7 s of representation error already
+    tol = 8.0 * np.finfo(np.float64).eps * float(np.abs(tt).max())
+    tt = tt - np.floor(tt[0])               # small numbers: the test is about the fraction
+    for e in range(0, 7):
+        r = 10.0 ** -e
+        if r <= 10 * tol:
+            break
+        if np.all(np.abs(tt - r * np.rint(tt / r)) <= tol + 1e-6 * r):
+            return r
+    return None
 
 
 @dataclass(frozen=True)

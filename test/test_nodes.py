@@ -395,7 +395,10 @@ def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
     assert spin_until(ex, lambda: analyzer.report is not None, 30.0)
     for timer in driver.timers:  # stop the chip, drain, then compare on the same messages
         timer.cancel()
-    spin_until(ex, lambda: False, 0.5)
+    # drained when both reliable readers have every message the driver published (a count,
+    # not a time: on a loaded machine the executor takes a while to empty 5000-deep queues)
+    assert spin_until(ex, lambda: analyzer.received == len(seen) == driver.published, 120.0), (
+        analyzer.received, len(seen), driver.published)
     analyzer._on_batch()
     analyzer.analyzer.flush()
     taken = analyzer.snapshots             # the fit runs off the executor: wait for its report
@@ -412,6 +415,7 @@ def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
     np.testing.assert_allclose(white, 5e-4, rtol=0.3)
     c = analyzer.analyzer.counters
     assert c.rejected_out_of_order == 0 and c.rejected_nan == 0
+    assert c.rate_changes == 0, analyzer.analyzer.status().warnings
 
     # the offline analysis of the very messages the analyzer received gives the same curve
     assert len(seen) == analyzer.received == driver.published
@@ -547,7 +551,7 @@ def test_analyzer_at_952_hz_loses_nothing_while_it_fits(ros) -> None:
         # the publisher ends once every message is acknowledged by the analyzer's reader;
         # then the executor takes what is still queued in the reader's history
         assert spin_until(ex, lambda: proc.poll() is not None, 300.0)
-        spin_until(ex, lambda: node.received >= n, 60.0)
+        spin_until(ex, lambda: node.received >= n, 300.0)
         node._on_batch()
     finally:
         if proc.poll() is None:

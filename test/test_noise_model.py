@@ -218,6 +218,9 @@ def test_kalibr_block_max_and_mean() -> None:
     assert kmax["gyroscope_noise_density"] == pytest.approx(4e-4, rel=0.03)
     assert kmean["gyroscope_noise_density"] == pytest.approx(7e-4 / 3, rel=0.03)
     assert kmax["rostopic"] == "/imu" and kmax["update_rate"] == 100.0
+    # update_rate to the ppm the stamps support, not a fit's float noise
+    assert kalibr_block(gf, af, 10.000000000009095)["update_rate"] == 10.0
+    assert kalibr_block(gf, af, 9.862000011794645)["update_rate"] == 9.862
     assert set(KALIBR_COMMENTS) >= {k for k in kmax if k != "notes"}
     with pytest.raises(ValueError):
         kalibr_block(gf, af, 100.0, mode="median")

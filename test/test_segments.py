@@ -466,3 +466,34 @@ def test_detector_reset_and_shapes() -> None:
     with pytest.raises(ValueError):
         det.update(ImuSamples(t, g, a), invalid=np.zeros(3, dtype=bool))
     assert det.update(ImuSamples.empty()).shape == (0,)
+
+
+def test_rate_from_rounded_stamps_is_the_least_squares_one() -> None:
+    """A 9.862 Hz sensor stamped to 10 ms: the median step says 10 Hz (1.4 % off in tau), the
+    least-squares fit of stamp vs index says 9.862 Hz; gaps of a few samples do not bias it."""
+    from allan_ros.segments import stamp_resolution
+
+    t = np.round(1.7e9 + np.arange(20000) / 9.862, 2)
+    assert 1.0 / np.median(np.diff(t)) == pytest.approx(10.0, rel=1e-5)
+    assert estimate_fs(t) == pytest.approx(9.862, rel=1e-6)
+    assert stamp_resolution(t) == pytest.approx(0.01)
+    t_gaps = np.delete(t, np.r_[100:103, 5000:5010, 9000:9001])
+    assert estimate_fs(t_gaps) == pytest.approx(9.862, rel=1e-6)
+    assert stamp_resolution(np.arange(1000) / 952.0) is None
+
+
+def test_report_warns_about_rounded_stamps() -> None:
+    from allan_ros.analysis import analyze
+
+    rng = np.random.default_rng(30)
+    fs = 9.862
+    n = int(600 * fs)
+    t, gyro, accel = mems_still(n, fs, rng)
+    t = np.round(t, 2)
+    rep = analyze(ImuSamples(t, gyro, accel))
+    st = rep["input"]["stamps"]
+    assert st["rounded"] and st["resolution_s"] == pytest.approx(0.01)
+    assert rep["sample_rate_hz"] == pytest.approx(9.862, rel=1e-5)
+    assert any("rounded to 0.01 s" in w for w in rep["input"]["warnings"])
+    exact = analyze(ImuSamples(np.arange(n) / 100.0, gyro, accel))
+    assert not exact["input"]["stamps"]["rounded"] and "warnings" not in exact["input"]

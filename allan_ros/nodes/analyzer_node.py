@@ -16,8 +16,8 @@ published, latched (RELIABLE + TRANSIENT_LOCAL, depth 1):
 plus ``/diagnostics`` and, when ``republish_covariance`` is set, ``imu/data_cov`` (the input
 stream with its covariance diagonals filled from the fit). Services (std_srvs/Trigger):
 ``~/reset`` and ``~/save`` (``imu.yaml``, ``report.json``, ``allan.csv`` [, ``allan.png``] into
-``output_dir``, same format as ``allan_offline``); it also saves on shutdown when
-``output_dir`` is set.
+``output_dir``, same format as ``allan_offline``); with ``output_dir`` set the worker also
+writes that set after every fit, so a shutdown finds the files current.
 """
 
 from __future__ import annotations
@@ -96,6 +96,10 @@ PARAMS = [
           read_only=True),
     Param("batch_period_s", 0.1, "period of the batched processing of buffered samples [s]",
           0.001, 10.0, read_only=True),
+    Param("fit_tau_min_s", 0.0, "fit the noise model from this tau [s] on; 0 = from the data "
+          "(filter-shaped short taus left out)", 0.0, 100000.0, read_only=True),
+    Param("fit_tau_max_s", 0.0, "fit the noise model up to this tau [s]; 0 = every tau", 0.0,
+          100000.0, read_only=True),
     Param("confidence", 0.683, "two-sided confidence level of the deviation bounds", 0.01, 0.999),
     Param("kalibr_mode", "max", "per-axis combination for imu.yaml: 'max' (worst axis) or "
           "'mean'", choices=("max", "mean")),
@@ -153,7 +157,8 @@ class AllanAnalyzerNode(Node):
         # the fit runs on one worker, a process by default (see _on_publish, live_worker); its
         # result is published from the executor's thread
         self._fit_pool = make_pool(str(self.values["fit_worker"]))
-        self._fit_future: Future[dict[str, Any]] | None = None
+        self._fit_future: Future[tuple[dict[str, Any], str | None]] | None = None
+        self._saved = False              # output_dir holds the set of a published fit
         self._closing = False
         self.snapshots = 0               # curve snapshots taken (report["input"]["snapshot"])
         self._report_accepted = -1       # samples accepted when self.report's snapshot was taken
@@ -259,7 +264,9 @@ class AllanAnalyzerNode(Node):
             return None
         c = self.analyzer.counters
         cfg = AnalysisConfig(confidence=conf, kalibr_mode=str(self.values["kalibr_mode"]),
-                             rostopic=self.topic, taus=int(self.values["points_per_decade"]))
+                             rostopic=self.topic, taus=int(self.values["points_per_decade"]),
+                             fit_tau_min_s=self.values["fit_tau_min_s"] or None,
+                             fit_tau_max_s=self.values["fit_tau_max_s"] or None)
         windows = {"count": c.windows, "static_time_s": c.static_time_s,
                    "samples_used": int(round(c.static_time_s * (self.analyzer.fs or 0))),
                    "accepted": c.accepted}
@@ -291,17 +298,22 @@ class AllanAnalyzerNode(Node):
                 return
             self._fit_future = None
             try:
-                report = fut.result()
+                report, save_error = fut.result()
             except Exception as exc:  # a fit failure must not kill the node
                 self.publish_errors += 1
                 self._last_error = f"fit: {exc}"
                 self.get_logger().error(self._last_error)
             else:
                 self._publish_report(report)
+                if save_error:
+                    self.get_logger().warn(f"outputs not written: {save_error}")
+                elif self.values["output_dir"]:
+                    self._saved = True
         try:
             args = self._snapshot()
             if args is not None and not self._closing:
-                self._fit_future = self._submit(live_worker.fit, args)
+                self._fit_future = self._submit(live_worker.fit_and_save, args,
+                                                str(self.values["output_dir"]))
         except Exception as exc:
             self.publish_errors += 1
             self._last_error = f"fit: {exc}"
@@ -450,16 +462,32 @@ class AllanAnalyzerNode(Node):
         return response
 
     def destroy_node(self) -> None:
-        """Save on shutdown when ``output_dir`` is set (the last report as it is when it is
-        current, else a fresh fit, on the worker), close the worker, then destroy."""
+        """Shut down quickly: with ``output_dir`` set the worker has written the output set
+        after every fit, so the files are current to the last published fit and a job in
+        progress gets ``_SHUTDOWN_WAIT_S`` to finish; only when no fit was ever saved does the
+        shutdown wait for a fit and a save. Then the worker is stopped and the node destroyed."""
         self._closing = True
-        if self.values.get("output_dir"):
-            try:
-                self._submit(live_worker.save, *self._save_args()).result()
-            except Exception as exc:
-                self.get_logger().warn(f"no save on shutdown: {exc}")
-        self._fit_pool.shutdown(wait=True, cancel_futures=True)
-        super().destroy_node()
+        out = str(self.values.get("output_dir") or "")
+        fut = self._fit_future
+        try:
+            if out and fut is not None and not fut.done():
+                try:
+                    fut.result(timeout=None if not self._saved else _SHUTDOWN_WAIT_S)
+                    self._saved = self._saved or fut.result()[1] is None
+                except Exception:  # the wait ran out, or the job failed: said below
+                    pass
+            if out and not self._saved:
+                try:
+                    self._submit(live_worker.save, *self._save_args()).result()
+                except Exception as exc:
+                    self.get_logger().warn(f"no save on shutdown: {exc}")
+        finally:
+            live_worker.stop_pool(self._fit_pool)
+            super().destroy_node()
+
+
+#: Seconds a fit in progress may take to finish at shutdown when the files are already current.
+_SHUTDOWN_WAIT_S = 1.0
 
 
 def _or_nan(v: Any) -> float:
