@@ -46,6 +46,7 @@ from typing import Any, TypeVar, Union
 import numpy as np
 
 from allan_ros import noise_ident
+from allan_ros._sorted import unique_sorted
 from allan_ros.edf import (
     KIND_INFO,
     _edf_table,
@@ -352,7 +353,7 @@ def tau_grid(n_samples: int, fs: float, taus: TauSpec, *, kind: str = "oadev",
         i = np.arange(int(math.floor(top * ppd + 1e-9)) + 1)
         m = np.unique(np.round(10.0 ** (i / ppd)).astype(np.int64))
     else:
-        m = np.unique(_explicit_m(np.atleast_1d(np.asarray(taus, dtype=np.float64)).ravel(),
+        m = unique_sorted(_explicit_m(np.atleast_1d(np.asarray(taus, dtype=np.float64)).ravel(),
                                   fs))
     m = m[(m >= 1) & (m <= mmax)]
     if m.size == 0:

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
-__all__ = ["KIND_INFO", "check_confidence", "confidence_bounds", "greenhall_edf"]
+__all__ = ["KIND_INFO", "check_confidence", "chi2_ppf", "confidence_bounds", "greenhall_edf"]
 
 #: difference order d, overlapping (estimator stride 1), modified (F = 1)
 KIND_INFO: dict[str, tuple[int, bool, bool]] = {
@@ -63,6 +64,9 @@ _GR_TABLE2 = {
 # Table 3 (unmodified, alpha = 1): (b0, b1) for d = 1, 2, 3
 _GR_TABLE3 = ((6.0, 4.0), (15.23, 12.0), (47.8, 40.0))
 _J_MAX = 100
+#: rows of (m, J + 1) work arrays per block in ``_edf_many``: 256 x 101 doubles (200 KiB) stay
+#: in the L2 cache, several times faster than blocks of 4096 rows (3.3 MB) that do not
+_ROWS = 256
 
 
 def _table_row(table: dict, alpha: int, d: int) -> tuple[float, float]:
@@ -325,8 +329,8 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int,
         w[_J_MAX] = 0.0
         if alpha == 1 and not modified:  # F' = S' = J / r varies with m
             b0, b1 = _GR_TABLE3[d - 1]
-            for c0 in range(0, idx.size, 4096):
-                sel = idx[c0 : c0 + 4096]
+            for c0 in range(0, idx.size, _ROWS):
+                sel = idx[c0 : c0 + _ROWS]
                 mp = (_J_MAX / r[sel])[:, None]
                 z = np.zeros((sel.size, jj.size))
                 for k in range(-d, d + 1):
@@ -336,8 +340,8 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int,
         else:
             f = 1.0 if modified else math.inf
             norm = _sz0_sq(f, alpha, d) * _J_MAX
-            for c0 in range(0, idx.size, 4096):
-                sel = idx[c0 : c0 + 4096]
+            for c0 in range(0, idx.size, _ROWS):
+                sel = idx[c0 : c0 + _ROWS]
                 mp = _J_MAX / r[sel]
                 z = _sz(jj[None, :] / mp[:, None], f, alpha, d)
                 out[sel] = norm / ((z * z) @ w)
@@ -363,6 +367,48 @@ def _edf_table(kind: str, alpha: np.ndarray, m: np.ndarray, n_phase: int,
             hit = a_int[rows, jcol] == a
             out[rows[hit], jcol] = vals[hit]
     return out
+
+
+_PPF_THREAD_MIN = 1 << 15     # distinct EDFs from which chi2_ppf uses two threads
+_PPF_PIECE = 1 << 13
+
+
+def chi2_ppf(q: float, df: Any) -> np.ndarray:
+    """Quantile ``q`` of the chi-square distribution with ``df`` degrees of freedom.
+
+    The numbers of ``scipy.stats.chi2.ppf(q, df)`` (its formula, ``2 gammaincinv(df/2, q)``,
+    from ``scipy.special``, without importing ``scipy.stats``, which costs seconds), computed
+    once per distinct ``df``: a curve's columns share most of their EDFs, and each quantile is
+    an iterative inversion (up to ~6 us for df < 2): many are shared out to two threads.
+
+    Parameters
+    ----------
+    q : float
+        Probability in (0, 1).
+    df : array_like
+        Degrees of freedom (> 0).
+
+    Returns
+    -------
+    ndarray
+        The quantiles, shape of ``df``.
+    """
+    e = np.asarray(df, dtype=np.float64)
+    if e.size <= 1:
+        return np.asarray(2.0 * special.gammaincinv(0.5 * e, q), dtype=np.float64)
+    u, inv = np.unique(e.ravel(), return_inverse=True)
+    a = 0.5 * u
+    if a.size < _PPF_THREAD_MIN:
+        g = special.gammaincinv(a, q)
+    else:  # two threads over pieces (an elementwise ufunc releases the GIL: the same numbers)
+        g = np.empty_like(a)
+
+        def piece(p0: int) -> None:
+            g[p0:p0 + _PPF_PIECE] = special.gammaincinv(a[p0:p0 + _PPF_PIECE], q)
+
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            list(pool.map(piece, range(0, a.size, _PPF_PIECE)))
+    return (2.0 * g)[inv].reshape(e.shape)
 
 
 def confidence_bounds(dev: Any, edf: Any, confidence: float = 0.683
@@ -391,8 +437,8 @@ def confidence_bounds(dev: Any, edf: Any, confidence: float = 0.683
     e = np.asarray(edf, dtype=np.float64)
     if np.any(~(e > 0)):
         raise ValueError("edf must be > 0")
-    q_hi = stats.chi2.ppf(0.5 * (1.0 + p), e)
-    q_lo = stats.chi2.ppf(0.5 * (1.0 - p), e)
+    q_hi = chi2_ppf(0.5 * (1.0 + p), e)
+    q_lo = chi2_ppf(0.5 * (1.0 - p), e)
     lo = dv * np.sqrt(e / q_hi)
     hi = dv * np.sqrt(e / q_lo)
     return np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)

@@ -132,6 +132,8 @@ import numpy as np
 import scipy.fft as sfft
 from numpy.lib.stride_tricks import as_strided
 
+from allan_ros._sorted import unique_sorted
+
 __all__ = ["oavar_sums_fast"]
 
 _U = 2.0**-53  # unit roundoff of float64
@@ -646,7 +648,7 @@ def _lag_cut(n: int, ms: np.ndarray) -> int:
     every lag ``m`` or ``2 m`` above ``L`` costs a dot product of ``n - 2m`` terms instead
     (``_NS_DOT_LONG`` each; for ``m > L`` both whole-record lagged sums, which also saves
     that ``m``'s ``2 m`` head terms). Chooses among the needed lags the cheapest cut."""
-    lags = np.unique(np.concatenate([ms, 2 * ms]))
+    lags = unique_sorted(np.concatenate([ms, 2 * ms]))
     cand = lags[lags >= lags[-1] // 8]
     cnt = (n - 2 * ms).astype(np.float64)
     # suffix sums over the sorted ms: dot terms of the lags above each candidate cut

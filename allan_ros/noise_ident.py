@@ -53,10 +53,13 @@ Reported ``alpha`` is the type whose EDF was used.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from allan_ros._sorted import unique_sorted
 
 __all__ = ["ALPHAS", "IdentSums", "ident_points", "ident_sums", "identify", "nearest_index",
            "noise_id", "plausible_types"]
@@ -195,12 +198,12 @@ def ident_points(m: Any) -> np.ndarray:
     and the direct sums cost O(N) per factor.
     """
     mi = np.atleast_1d(np.asarray(m, dtype=np.int64))
-    m_id = np.unique(mi)
+    m_id = unique_sorted(mi)
     if m_id.size > _DENSE:
         lm = np.log10(m_id.astype(np.float64))
         targets = np.arange(math.floor(lm[0] * _ID_PER_DECADE),
                             math.ceil(lm[-1] * _ID_PER_DECADE) + 1) / _ID_PER_DECADE
-        m_id = np.unique(m_id[nearest_index(10.0 ** targets, m_id)])
+        m_id = unique_sorted(m_id[nearest_index(10.0 ** targets, m_id)])
     return m_id
 
 
@@ -333,6 +336,38 @@ def plausible_types(ident: IdentSums) -> np.ndarray:
     return ll >= ll.max(axis=0) + math.log(_SUPPORT)
 
 
+#: EDF tables of at least this many rows in all are computed by two threads (numpy releases
+#: the GIL in its loops; the tables of ``taus='all'``: 0.5 M rows, ~1 s of one core)
+_EDF_THREAD_ROWS = 1 << 15
+_EDF_PIECE = 1 << 14          # ... in pieces of this many rows
+
+
+def _edf_columns(kind_edf: Any, m: np.ndarray,
+                 rows: list[np.ndarray]) -> list[np.ndarray | None]:
+    """For each type of :data:`ALPHAS`: its EDF (k,) at ``m[rows[i]]`` (inf elsewhere), or
+    None where it has no row.  Large tables are cut into pieces of rows that two threads
+    compute (the same numbers: each row depends on its own m)."""
+    tasks = [(i, r[p0:p0 + _EDF_PIECE]) for i, r in enumerate(rows)
+             for p0 in range(0, r.size, _EDF_PIECE)]
+
+    def one(task: tuple[int, np.ndarray]) -> np.ndarray:
+        i, r = task
+        return np.asarray(kind_edf(ALPHAS[i], m[r]), dtype=np.float64)
+
+    if sum(r.size for r in rows) >= _EDF_THREAD_ROWS:
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            vals = list(pool.map(one, tasks))
+    else:
+        vals = [one(t) for t in tasks]
+    cols: list[np.ndarray | None] = [None] * len(rows)
+    for (i, r), v in zip(tasks, vals):
+        col = cols[i]
+        if col is None:
+            col = cols[i] = np.full(m.size, np.inf)
+        col[r] = v
+    return cols
+
+
 def identify(kind_edf: Any, ident: IdentSums, n_terms: np.ndarray,
              m: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The rule of the module docstring: ``(alpha, edf)``, both (k, c).
@@ -360,15 +395,16 @@ def identify(kind_edf: Any, ident: IdentSums, n_terms: np.ndarray,
     # uncertain: the statistics do not tell phase noise (alpha >= 1) from frequency noise
     phase = np.array([a >= 1 for a in ALPHAS])
     uncertain = pl[phase].any(axis=0) & pl[~phase].any(axis=0)
+    takes = [pl[i] | uncertain if a == 0 else pl[i] for i, a in enumerate(ALPHAS)]
+    # the white-FM EDF is the ceiling wherever the type is uncertain; other types' EDF is
+    # needed only at the rows where they are plausible (each m's EDF depends on that m alone)
+    cols = _edf_columns(kind_edf, m, [np.flatnonzero(t.any(axis=1)) for t in takes])
     edf = np.full((k, c), np.inf)
     alpha = np.zeros((k, c), dtype=np.int64)
-    for i, a in enumerate(ALPHAS):
-        # the white-FM EDF is the ceiling wherever the type is uncertain; other types' EDF is
-        # needed only where they are plausible (each is an EDF table over every m)
-        take = pl[i] | uncertain if a == 0 else pl[i]
-        if not take.any():
+    for a, take, col in zip(ALPHAS, takes, cols):
+        if col is None:
             continue
-        e = np.broadcast_to(np.asarray(kind_edf(a, m), dtype=np.float64)[:, None], (k, c))
+        e = np.broadcast_to(col[:, None], (k, c))
         better = take & (e < edf)
         edf = np.where(better, e, edf)
         alpha = np.where(better, a, alpha)

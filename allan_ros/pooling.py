@@ -43,6 +43,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from allan_ros import allan, noise_ident
+from allan_ros._sorted import unique_sorted
 from allan_ros.allan import AllanResult
 from allan_ros.noise_ident import IdentSums
 
@@ -72,7 +73,7 @@ def check_m(m: Any) -> np.ndarray:
         raise ValueError("m must be a non-empty 1-D array of averaging factors")
     if not np.all(np.isfinite(ma)) or not np.all(np.round(ma) == ma) or np.any(ma < 1):
         raise ValueError("m must contain integer averaging factors >= 1")
-    return np.unique(ma.astype(np.int64))
+    return unique_sorted(ma.astype(np.int64))
 
 
 def m_grid(fs: float, tau_max_s: float, points_per_decade: int = 10) -> np.ndarray:
