@@ -368,10 +368,10 @@ def _sandwich_sd(g: np.ndarray, corr: np.ndarray, cols: np.ndarray) -> np.ndarra
 
 
 def _deviance(a: np.ndarray, nu: np.ndarray, m: np.ndarray) -> float:
-    if np.any(m <= 0):
+    if (m <= 0).any():
         return math.inf
     r = a / m
-    return float(np.sum(nu * (r - 1.0 - np.log(r))))
+    return float((nu * (r - 1.0 - np.log(r))).sum())
 
 
 class _Fitter:
@@ -403,17 +403,20 @@ class _Fitter:
         if not free_idx:
             return c, _deviance(self.a, self.nu, offset)
         phif = self.phi[:, free_idx]
+        fi = np.asarray(free_idx)
+        rhs = self.a - offset
+        maxiter = 50 * len(free_idx)
         for _ in range(60):
             wt = self.sw / w_model
             amat = phif * wt[:, None]
-            scale = np.linalg.norm(amat, axis=0)
+            scale = np.sqrt(np.add.reduce(amat * amat, axis=0))  # np.linalg.norm(axis=0)
             scale[scale == 0] = 1.0
-            y, _ = nnls(amat / scale, (self.a - offset) * wt, maxiter=50 * len(free_idx))
+            y, _ = nnls(amat / scale, rhs * wt, maxiter=maxiter)
             cand = c.copy()
-            cand[free_idx] = y / scale
+            cand[fi] = y / scale
             d_new = _deviance(self.a, self.nu, self.phi @ cand)
             step = 1.0
-            while d_new > best_d and step > 1e-3 and np.isfinite(best_d):
+            while d_new > best_d and step > 1e-3 and math.isfinite(best_d):
                 step *= 0.5
                 mix = best + step * (cand - best)
                 d_new = _deviance(self.a, self.nu, self.phi @ mix)
@@ -428,11 +431,13 @@ class _Fitter:
                 break
         return best, best_d
 
-    def profile(self, j: int, v: float, c_hat: np.ndarray, free: np.ndarray) -> float:
+    def profile(self, j: int, v: float, c_hat: np.ndarray, free: np.ndarray
+                ) -> tuple[np.ndarray, float]:
+        """The fit with ``c_j = v`` fixed and ``free`` refitted, from ``c_hat`` (``c_j = v``):
+        ``(c, deviance)``."""
         start = c_hat.copy()
         start[j] = v
-        _, d = self.fit({j: v}, start=start, free=free)
-        return d
+        return self.fit({j: v}, start=start, free=free)
 
 
 def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
@@ -444,8 +449,24 @@ def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
     phi_j = fitter.phi[:, j]
     v_scale = float(np.min(fitter.a / phi_j))  # term alone reaching the data at one point
 
+    seen: dict[float, float] = {}   # the thresholds' searches meet the same points
+    # warm starts: each profile point starts from the solution at the nearest point done
+    done_lv: list[float] = []
+    done_c: list[np.ndarray] = []
+
     def excess(v: float) -> float:
-        return fitter.profile(j, v, c_hat, free) - d_min
+        e = seen.get(v)
+        if e is None:
+            start = c_hat
+            if v > 0 and done_lv:
+                lv = math.log(v)
+                start = done_c[min(range(len(done_lv)), key=lambda i: abs(done_lv[i] - lv))]
+            c, d = fitter.profile(j, v, start, free)
+            if v > 0:
+                done_lv.append(math.log(v))
+                done_c.append(c)
+            e = seen[v] = d - d_min
+        return e
 
     d0 = excess(0.0) if c_hat[j] > 0 else 0.0
     out = []

@@ -64,10 +64,19 @@ def render_png(report: Mapping[str, Any], *, dpi: int = 110) -> bytes | None:
 
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
+    from matplotlib.ticker import LogLocator
 
     sensors = report.get("sensors", {})
-    fig = Figure(figsize=(7.0 * max(1, len(sensors)), 5.2), dpi=dpi, layout="constrained")
-    axes = fig.subplots(1, max(1, len(sensors)), squeeze=False)[0]
+    ncol = max(1, len(sensors))
+    width, height = 7.0 * ncol, 5.2
+    fig = Figure(figsize=(width, height), dpi=dpi)
+    # fixed margins [in] for the tick labels, axis labels and titles: constrained layout
+    # measured every text of the figure for them, 1-2 s of a ~2 s save
+    left, right, gap = 0.85, 0.2, 0.95
+    axes_w = (width - left - right - (ncol - 1) * gap) / ncol
+    fig.subplots_adjust(left=left / width, right=1.0 - right / width, bottom=0.6 / height,
+                        top=1.0 - 0.35 / height, wspace=gap / axes_w)
+    axes = fig.subplots(1, ncol, squeeze=False)[0]
     for ax, (sensor, block) in zip(axes, sensors.items()):
         unit = block.get("unit", "")
         for axis_name, axd in block.get("axes", {}).items():
@@ -104,7 +113,11 @@ def render_png(report: Mapping[str, Any], *, dpi: int = 110) -> bytes | None:
         ax.set_xlabel("averaging time tau [s]")
         ax.set_ylabel(f"Allan deviation [{unit}]")
         ax.set_title(f"{sensor}: overlapping ADEV, {_conf(report)} bands; model dotted, "
-                     "terms dashed", fontsize=9)
+                     "terms dashed", fontsize=9, y=1.0)  # y: no title placement pass
+        # minor ticks at 2 and 5 of each decade, not 2..9: every tick is an artist (about a
+        # third of the drawing time with eight)
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_minor_locator(LogLocator(base=10.0, subs=(2.0, 5.0)))
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     buf = io.BytesIO()
