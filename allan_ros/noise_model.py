@@ -119,7 +119,9 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq, nnls
-from scipy.stats import chi2
+from scipy.special import chdtrc
+
+from allan_ros.edf import chi2_ppf
 
 __all__ = [
     "TERMS",
@@ -165,11 +167,11 @@ KALIBR_COMMENTS: dict[str, str] = {
     "update_rate": "[Hz] IMU sample rate",
 }
 
-_CHI2_68 = float(chi2.ppf(0.6827, 1))
-_CHI2_95 = float(chi2.ppf(0.95, 1))
-_CHI2_99 = float(chi2.ppf(0.99, 1))
+_CHI2_68 = float(chi2_ppf(0.6827, 1.0))
+_CHI2_95 = float(chi2_ppf(0.95, 1.0))
+_CHI2_99 = float(chi2_ppf(0.99, 1.0))
 #: deviance threshold of the upper bound reported for a term that is not identified
-_CHI2_UPPER = float(chi2.ppf(0.999, 1))
+_CHI2_UPPER = float(chi2_ppf(0.999, 1.0))
 _GM_PEAK_ADEV = 0.6174  # max ADEV / sigma of a first-order Gauss-Markov process
 _GM_PEAK_TAU = 1.893  # tau of that maximum / T
 
@@ -566,7 +568,7 @@ def _goodness(t: np.ndarray, fitter: _Fitter, c_hat: np.ndarray, d_min: float, g
     if not (e1 > 1e-9 and e2 > 0 and math.isfinite(d_min)):
         return GoodnessOfFit(float(d_min), 0.0, nan, nan, "ok", 1.0, tmin, tmax)
     s, nu = e2 / e1, e1 * e1 / e2
-    p = float(chi2.sf(d_min / s, nu))
+    p = float(chdtrc(nu, d_min / s))  # scipy.stats.chi2.sf(d_min / s, nu)
     ratio = float(d_min / e1)
     misfit = p < MISFIT_P
     return GoodnessOfFit(float(d_min), e1, ratio, p, "misfit" if misfit else "ok",
