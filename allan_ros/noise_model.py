@@ -839,8 +839,14 @@ def _record_advice(t: np.ndarray, fitter: _Fitter, c_hat: np.ndarray, terms: dic
         else:
             factor = 1.0
 
-        def f(ls: float, factor: float = factor, rel_sd: Any = rel_sd) -> float:
-            return factor * rel_sd(math.exp(ls)) - 0.1
+        sds = {1.0: r1}   # brentq asks again for its bracket's ends
+
+        def f(ls: float, factor: float = factor, rel_sd: Any = rel_sd,
+              sds: dict[float, float] = sds) -> float:
+            s = math.exp(ls)
+            if s not in sds:
+                sds[s] = rel_sd(s)
+            return factor * sds[s] - 0.1
 
         if f(0.0) <= 0:
             out[name] = 0.0

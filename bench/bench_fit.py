@@ -1,0 +1,94 @@
+"""Benchmark: one fit of the live analyzer's default grid, and a ``~/save`` (issue 16).
+
+Not a test: ``python bench/bench_fit.py [--repeat 5]``. Builds the six curves the live
+analyzer publishes with its defaults (952 Hz, ``points_per_decade: 10``, ``tau_max_s: 1000``;
+30 simulated minutes of a gyro with white noise, bias instability and rate random walk and an
+accelerometer with white noise and random walk, so the grid stops at N/4: 54 taus), then times
+in the same run, median of ``--repeat``:
+
+* the fit: ``analysis.build_report`` of the two curves (the IEEE 952 fit of 6 axes with
+  profile-likelihood intervals, goodness of fit, record advice, the report), what the node
+  runs off its executor at every publication;
+* a ``~/save``: that fit and ``report.write_outputs`` with the plot (what the service does
+  after the batch);
+* the peer: the same six curves from the samples, ``allan.oadev`` on the grid (the estimate
+  the fit is made from; a fixed numeric workload that shows the load of the run).
+
+Wall and CPU (this thread) times; the load average is printed at start and end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from allan_ros import allan  # noqa: E402
+from allan_ros.analysis import AnalysisConfig, build_report  # noqa: E402
+from allan_ros.pooling import m_grid  # noqa: E402
+from allan_ros.report import write_outputs  # noqa: E402
+from allan_ros.synth import NoiseSpec, generate  # noqa: E402
+
+
+def timed(fn) -> tuple[float, float]:
+    t0, c0 = time.perf_counter(), time.thread_time()
+    fn()
+    return time.perf_counter() - t0, time.thread_time() - c0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (2 cores)")
+    fs = 952.0
+    n = int(fs * 1800)
+    gyro = generate(NoiseSpec(white=1e-3, bias_instability=5e-5, random_walk=1e-5), fs, n,
+                    seed=1)
+    accel = generate(NoiseSpec(white=2e-3, random_walk=3e-5), fs, n, seed=2)
+    m = m_grid(fs, 1000.0)
+    m = m[m <= (n - 1) // 4]
+    taus = m / fs
+    cfg = AnalysisConfig(taus=10)
+    windows = {"count": 1, "static_time_s": n / fs, "samples_used": n, "accepted": n}
+    curves: dict = {}
+
+    def peer() -> None:
+        curves["gyro"] = allan.oadev(gyro, fs, taus=taus)
+        curves["accel"] = allan.oadev(accel, fs, taus=taus)
+
+    def fit() -> None:
+        build_report(curves, config=cfg, windows=windows, input_meta={"source": "bench"})
+
+    tmp = tempfile.mkdtemp()
+
+    def save() -> None:
+        rep = build_report(curves, config=cfg, windows=windows, input_meta={"source": "bench"})
+        write_outputs(rep, tmp, plot=True)
+
+    peer()
+    save()                      # warm: matplotlib's import belongs to the first save only
+    res: dict[str, list[tuple[float, float]]] = {"fit": [], "save": [], "peer": []}
+    for _ in range(args.repeat):
+        res["peer"].append(timed(peer))
+        res["fit"].append(timed(fit))
+        res["save"].append(timed(save))
+    print(f"6 axes x {m.size} taus ({n:,} samples at {fs:g} Hz per axis)")
+    names = {"fit": "fit (build_report, 6 axes)", "save": "~/save (fit + files + plot)",
+             "peer": "peer: the 6 curves (oadev)"}
+    for k, v in res.items():
+        w = float(np.median([a for a, _ in v]))
+        c = float(np.median([b for _, b in v]))
+        print(f"  {names[k]:30s} median wall {w * 1e3:7.0f} ms, CPU {c * 1e3:7.0f} ms")
+    print(f"load average at end: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
