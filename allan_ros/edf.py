@@ -304,9 +304,24 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int,
     small = j <= _J_MAX
     closed = ~small & (r > d + 1)
     few = ~small & ~closed
-    # m = 1 of a modified kind is the unmodified variance: J <= 100 there, the scalar branch
-    for i in np.flatnonzero(small).tolist():
+    # the J <= 100 branch: BasicSum(J, M, S, F') on arrays where F' is one number for the
+    # rows (modified kinds, F = 1; frequency noise with F' = inf) or is F' = m (alpha = 1);
+    # m = 1 of a modified kind is the unmodified variance, and F' = m of frequency noise at
+    # m (d + 1) <= 100: the scalar function
+    if modified:
+        f_one = small & (mf > 1)
+        f_inf = np.zeros_like(small)
+    else:
+        f_one = np.zeros_like(small)
+        f_inf = small & (alpha <= 0) & ((mf * (d + 1) > _J_MAX) | sampled)
+    f_row = small & ~modified & (alpha == 1)
+    for i in np.flatnonzero(small & ~f_one & ~f_inf & ~f_row).tolist():
         out[i] = _edf_for(kind, alpha, int(m[i]), n_phase, sampled)
+    for rows, f in ((f_one, 1.0), (f_inf, math.inf), (f_row, None)):
+        idx = np.flatnonzero(rows)
+        for c0 in range(0, idx.size, _ROWS):
+            sel = idx[c0 : c0 + _ROWS]
+            out[sel] = _small_edf(j[sel], big_m[sel], s_arr[sel], mf[sel], f, alpha, d)
     if np.any(closed):
         rc = r[closed]
         if modified:
@@ -346,6 +361,31 @@ def _edf_many(kind: str, alpha: int, m: np.ndarray, n_phase: int,
                 z = _sz(jj[None, :] / mp[:, None], f, alpha, d)
                 out[sel] = norm / ((z * z) @ w)
     return out
+
+
+def _small_edf(j: np.ndarray, big_m: np.ndarray, s: np.ndarray, mf: np.ndarray,
+               f: float | None, alpha: int, d: int) -> np.ndarray:
+    """The J <= 100 branch of :func:`greenhall_edf` for rows of (J, M, S, m):
+    ``M / (BasicSum(J, M, S, F') / sz(0)^2)``, with ``F'`` the number ``f`` or, for
+    ``f=None`` (alpha = 1), ``F' = m`` per row; BasicSum's terms beyond each row's J weigh 0."""
+    jj = np.arange(int(j.max()) + 1, dtype=np.float64)
+    t = jj[None, :] / s[:, None]
+    if f is None:
+        fr = mf[:, None]
+        z = np.zeros(t.shape)
+        for k in range(-d, d + 1):
+            z += ((-1) ** k) * math.comb(2 * d, d + k) * _sx_rows(t + k, fr)
+        z0 = z[:, 0] ** 2           # sz(0) with each row's F'
+    else:
+        z = _sz(t, f, alpha, d)
+        z0 = np.full(j.size, _sz0_sq(f, alpha, d))
+    w = 2.0 * (1.0 - jj[None, :] / big_m[:, None])
+    w[:, 0] = 1.0
+    rows = np.arange(j.size)
+    ji = j.astype(np.int64)
+    w[rows, ji] = 1.0 - j / big_m
+    w[jj[None, :] > j[:, None]] = 0.0
+    return 1.0 / ((w * (z * z)).sum(axis=1) / (z0 * big_m))
 
 
 def _kind_edf(kind: str, n_phase: int,
