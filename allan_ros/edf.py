@@ -120,9 +120,12 @@ def _sx(t: np.ndarray, f: float, alpha: int) -> np.ndarray:
 def _sx_rows(t: np.ndarray, f: np.ndarray) -> np.ndarray:
     """:func:`_sx` for alpha = 1 with a filter factor per row (``f`` (k, 1), finite)."""
     h = 1.0 / f
-    val = f * f * (2.0 * _sw(t, 1) - _sw(t - h, 1) - _sw(t + h, 1))
     at = np.abs(t)
     big = (f > 1e3) & (at >= 0.5)
+    if big.all():  # the Taylor form everywhere (|t + k| >= 0.5 of the longest m): no difference
+        hb = np.broadcast_to(h, t.shape)
+        return -(2.0 * np.log(at) + 3.0) + hb * hb / (6.0 * at * at)
+    val = f * f * (2.0 * _sw(t, 1) - _sw(t - h, 1) - _sw(t + h, 1))
     if np.any(big):
         tb = np.where(big, at, 1.0)
         hb = np.broadcast_to(h, t.shape)
