@@ -10,7 +10,8 @@ __all__ = ["unique_sorted"]
 
 
 def unique_sorted(a: Any) -> np.ndarray:
-    """The sorted distinct values of ``a`` (flattened): ``np.unique(a)``, by a sort.
+    """The sorted distinct values of ``a`` (flattened): ``np.unique(a)`` for integers (and
+    floats without NaN: NaNs are not merged here), by a sort.
 
     numpy >= 2.3 answers ``np.unique`` of integers with a hash table that is ~15x slower
     than sorting for the 10^5..10^6 averaging factors of ``taus='all'`` (0.17 s against
