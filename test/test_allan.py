@@ -647,3 +647,43 @@ def test_vectorised_edf_equals_the_scalar_greenhall_edf() -> None:
                     continue
                 got = _edf_many(kind, alpha, ms, n)
                 np.testing.assert_allclose(got, ref, rtol=1e-13, atol=0)
+
+
+def test_chi2_ppf_is_scipy_stats_chi2_ppf() -> None:
+    """edf.chi2_ppf (scipy.special, once per distinct EDF, threads for many) gives the
+    numbers of scipy.stats.chi2.ppf, for scalars, shapes and repeated values."""
+    from scipy import stats
+
+    from allan_ros.edf import chi2_ppf
+
+    rng = np.random.default_rng(5)
+    many = np.concatenate([rng.uniform(0.5, 2.0, 40_000), rng.uniform(2.0, 1e6, 40_000)])
+    many = np.stack([many, many[::-1], np.round(many)], axis=1)   # repeated values
+    for q in (0.1585, 0.8415, 0.025, 0.975):
+        for df in (3.3, np.array([1.0]), np.array([[1.5, 2.5], [1.5, 7.0]]), many):
+            got, ref = chi2_ppf(q, df), stats.chi2.ppf(q, df)
+            assert np.shape(got) == np.shape(ref)
+            np.testing.assert_array_equal(got, ref)
+
+
+def test_vectorised_edf_of_sampled_phase_and_unique_sorted() -> None:
+    """The array EDF with ``sampled=True`` (F' = inf for frequency noise at every m: rate
+    data) equals the scalar function; unique_sorted is np.unique of integers."""
+    from allan_ros._sorted import unique_sorted
+    from allan_ros.edf import KIND_INFO, _edf_for, _edf_many
+
+    n = 20_000
+    for kind, (d, _, _) in KIND_INFO.items():
+        ms = np.unique(np.round(np.geomspace(1, n // (d + 1) - 2, 120)).astype(int))
+        for alpha in (1, 0, -1, -2):
+            if alpha + 2 * d <= 1:
+                continue
+            ref = np.array([_edf_for(kind, alpha, int(m), n, True) for m in ms])
+            np.testing.assert_allclose(_edf_many(kind, alpha, ms, n, True), ref, rtol=1e-13,
+                                       atol=0)
+    rng = np.random.default_rng(2)
+    for a in (np.array([], dtype=np.int64), np.array([7]), rng.integers(0, 50, 999),
+              rng.integers(1, 10**6, 200_000), np.arange(40)[::-1]):
+        got = unique_sorted(a)
+        np.testing.assert_array_equal(got, np.unique(a))
+        assert got.dtype == np.unique(a).dtype

@@ -81,3 +81,28 @@ def test_mypy_core() -> None:
     out = subprocess.run([mypy, "--ignore-missing-imports", "--no-error-summary", *CORE],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_an_analysis_without_the_plot_imports_neither_scipy_stats_nor_matplotlib() -> None:
+    """scipy.stats costs ~2 s and matplotlib ~1 s of every allan_offline start: an analysis,
+    fit and report without the plot imports neither (issue 16)."""
+    code = """
+import sys, tempfile
+import numpy as np
+from allan_ros import allan, cli  # noqa: F401
+from allan_ros.analysis import AnalysisConfig, build_report
+from allan_ros.report import write_outputs
+x = np.random.default_rng(0).standard_normal((20000, 3)) * 1e-2
+res = allan.oadev(x, 100.0, taus=10)
+rep = build_report({"gyro": res, "accel": res}, config=AnalysisConfig(taus=10),
+                   windows={"count": 1, "static_time_s": 200.0, "samples_used": 20000,
+                            "accepted": 20000}, input_meta={"source": "test"})
+with tempfile.TemporaryDirectory() as d:
+    write_outputs(rep, d, plot=False)
+print(sorted(m for m in sys.modules
+             if m.split(".")[0] == "matplotlib" or m.startswith("scipy.stats")))
+"""
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
