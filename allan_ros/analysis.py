@@ -26,6 +26,15 @@ import numpy as np
 
 from allan_ros import __version__
 from allan_ros.allan import AllanResult, tau_grid
+from allan_ros.checks import (
+    ACCEL_MAX_M_S2,
+    GYRO_MAX_RAD_S,
+    SPREAD_FACTOR,
+    check_grid,
+    dead_axes,
+    reject_implausible,
+    result_checks,
+)
 from allan_ros.noise_model import fit_result
 from allan_ros.noise_outputs import axis_fit_to_dict, discrete_time, kalibr_block
 from allan_ros.pooling import pooled_oavar
@@ -93,6 +102,8 @@ def allan_results(samples: ImuSamples, config: AnalysisConfig,
     if len(samples) < 3:
         raise ValueError(f"record too short: {len(samples)} samples")
     fs = float(config.fs) if config.fs else estimate_rate(samples.t)
+    # non-finite and physically impossible values end their window, never reach the sums
+    samples, n_implausible = reject_implausible(samples)
     segments = static_segments(samples, config.detector, max_gap_factor=config.max_gap_factor,
                                fs=fs, detect_static=config.detect_static)
     lengths = np.array([b - a for a, b in segments], dtype=np.int64)
@@ -101,6 +112,7 @@ def allan_results(samples: ImuSamples, config: AnalysisConfig,
             "no static window long enough for an Allan analysis: "
             f"{len(samples)} samples, longest static window {int(lengths.max(initial=0))}"
         )
+    check_grid(int(lengths.max()), config.taus)   # LimitError before any allocation
     m = tau_grid(int(lengths.max()), fs, config.taus, kind="oadev")
     results: dict[str, AllanResult] = {}
     n_used = int(lengths.sum())
@@ -115,6 +127,7 @@ def allan_results(samples: ImuSamples, config: AnalysisConfig,
         "static_time_s": n_used / fs,
         "longest_s": int(lengths.max()) / fs,
         "samples_total": len(samples),
+        "rejected_implausible": n_implausible,
     }
     return results, windows
 
@@ -146,8 +159,10 @@ def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
     fs = None
     sensors: dict[str, Any] = {}
     fits: dict[str, list[Any]] = {}
+    dead: dict[str, list[int]] = {}
     for sensor, res in results.items():
         fs = res.fs
+        dead[sensor] = dead_axes(res.dev)
         fit_sensor = sensor if sensor in ("gyro", "accel") else "data"
         axis_fits = fit_result(res, sensor=fit_sensor)
         fits[sensor] = axis_fits
@@ -185,11 +200,26 @@ def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
     }
     if "gyro" in fits and "accel" in fits and fs:
         kal = kalibr_block(fits["gyro"], fits["accel"], fs, rostopic=config.rostopic,
-                           mode=config.kalibr_mode)
+                           mode=config.kalibr_mode, exclude=dead)
         notes = list(kal.pop("notes", []) or [])
         report["kalibr"] = kal
         report["kalibr_notes"] = notes
     duration = (input_meta or {}).get("duration_s")
     if duration is not None and math.isfinite(float(duration)):
         report["input"]["duration_s"] = float(duration)
+    checks = list(report["input"].get("checks") or [])
+    n_bad = int((windows or {}).get("rejected_implausible") or 0)
+    if n_bad:
+        checks.append({"check": "implausible_values", "severity": "warning",
+                       "message": f"{n_bad:,} sample(s) with |gyro| > {GYRO_MAX_RAD_S:g} rad/s "
+                                  f"or |accel| > {ACCEL_MAX_M_S2:g} m/s^2 rejected like NaN "
+                                  "(each ends its static window)"})
+    n_far = int((windows or {}).get("rejected_outliers") or 0)
+    if n_far:
+        checks.append({"check": "implausible_values", "severity": "warning",
+                       "message": f"{n_far:,} row(s) with a value more than "
+                                  f"{SPREAD_FACTOR:g} robust spreads from its column's median "
+                                  "rejected like NaN (each ends its window)"})
+    checks.extend(result_checks(report, rate=config.fs))
+    report["input"]["checks"] = checks
     return report

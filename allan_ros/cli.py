@@ -36,6 +36,17 @@ from typing import Any
 
 import numpy as np
 
+from allan_ros.cli_guards import (
+    MAX_PER_DECADE,
+    cap_jobs,
+    delimiter_arg,
+    escape_name,
+    in_range,
+    jobs_arg,
+    quiet,
+    refuse,
+)
+
 PROG = "allan_offline"
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 TAU_CHOICES = ("octave", "decade", "all")
@@ -136,29 +147,10 @@ def parse_taus(text: str) -> str | int:
         raise argparse.ArgumentTypeError(
             f"expected octave, decade, all or points per decade (int >= 1), got {text!r}"
         ) from None
-    if p < 1:
-        raise argparse.ArgumentTypeError(f"points per decade must be >= 1, got {p}")
+    if not 1 <= p <= MAX_PER_DECADE:
+        raise argparse.ArgumentTypeError(
+            f"points per decade must be in 1 .. {MAX_PER_DECADE}, got {p}")
     return p
-
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return v
-
-
-def _jobs(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"--jobs must be >= 1, got {v}")
-    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -172,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="recording(s): bag directory, .mcap, .db3, .bag, .csv/.tsv, or a "
                         "directory of recordings")
-    p.add_argument("-o", "--out", type=Path, default=Path("allan_out"), metavar="DIR",
+    p.add_argument("-o", "--out", default="allan_out", metavar="DIR",
                    help="output directory (default ./allan_out); nothing is written outside it")
     g = p.add_argument_group("topics and time")
     g.add_argument("-t", "--topic", action="append", metavar="TOPIC",
@@ -181,9 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--all-topics", action="store_true", help="same as --topic '*'")
     g.add_argument("--time-base", choices=("header", "log"), default="header",
                    help="header.stamp (default) or the recorder's log time")
-    g.add_argument("--rate", type=_positive, metavar="HZ",
-                   help="sample rate [Hz] (default: from the stamps; required for a CSV file "
-                        "without time column)")
+    g.add_argument("--rate", type=in_range(0.0, 1e7), metavar="HZ",
+                   help="sample rate [Hz], up to 1e7 (default: from the stamps; required for "
+                        "a CSV file without time column; refused when it contradicts them)")
     c = p.add_argument_group("CSV input")
     c.add_argument("--columns", metavar="NAMES",
                    help="file columns in order, e.g. t,gx,gy,gz,ax,ay,az ('_' skips a column; "
@@ -195,38 +187,42 @@ def build_parser() -> argparse.ArgumentParser:
                    help="unit of the accel columns (default m/s^2)")
     c.add_argument("--time-unit", choices=("s", "ms", "us", "ns"),
                    help="unit of the time column (default s; ns for a %%time header)")
-    c.add_argument("--delimiter", metavar="CHAR",
+    c.add_argument("--delimiter", type=delimiter_arg, metavar="CHAR",
                    help="field separator (default: tab, comma or semicolon from the first "
                         "line, else whitespace)")
     a = p.add_argument_group("analysis")
     a.add_argument("--taus", type=parse_taus, default=10, metavar="GRID",
-                   help="tau grid: octave, decade, all, or points per decade (default 10)")
-    a.add_argument("--tau-max", type=_positive, metavar="S",
-                   help="require averaging times up to S seconds (fails, saying how long a "
-                        "record is needed, when the static data are too short)")
+                   help="tau grid: octave, decade, all (at most 1e6 taus), or points per "
+                        "decade 1..1000 (default 10)")
+    a.add_argument("--tau-max", type=in_range(0.0, 1e8), metavar="S",
+                   help="require averaging times up to S seconds, at most 1e8 (fails, saying "
+                        "how long a record is needed, when the static data are too short)")
     a.add_argument("--confidence", type=float, default=0.683, metavar="P",
                    help="two-sided confidence level of the bounds (default 0.683)")
     a.add_argument("--kalibr-mode", choices=("max", "mean"), default="max",
                    help="imu.yaml value over the axes: worst (default) or mean")
     a.add_argument("--no-static-detection", action="store_true",
                    help="use every gap-free stretch instead of the detected static windows")
-    a.add_argument("--gyro-sigma", type=_positive, metavar="RAD_S",
-                   help="static detector: per-sample gyro noise [rad/s] (default 0.01)")
-    a.add_argument("--accel-sigma", type=_positive, metavar="M_S2",
-                   help="static detector: per-sample accel noise [m/s^2] (default 0.05)")
-    a.add_argument("--min-static", type=_positive, metavar="S",
-                   help="static detector: shortest window used [s] (default 5)")
-    a.add_argument("--max-gap-factor", type=float, default=1.5, metavar="F",
-                   help="a stamp step above F nominal periods is a gap that splits a window "
-                        "(default 1.5)")
+    a.add_argument("--gyro-sigma", type=in_range(1e-9, 10.0, lo_open=False),
+                   metavar="RAD_S",
+                   help="static detector: per-sample gyro noise [rad/s], 1e-9..10 (default 0.01)")
+    a.add_argument("--accel-sigma", type=in_range(1e-9, 100.0, lo_open=False),
+                   metavar="M_S2", help="static detector: per-sample accel noise [m/s^2], "
+                                        "1e-9..100 (default 0.05)")
+    a.add_argument("--min-static", type=in_range(0.0, 86400.0), metavar="S",
+                   help="static detector: shortest window used [s], up to 86400 (default 5)")
+    a.add_argument("--max-gap-factor", type=in_range(1.0, 1000.0), default=1.5, metavar="F",
+                   help="a stamp step above F nominal periods is a gap that splits a window, "
+                        "F in (1, 1000] (default 1.5)")
     a.add_argument("--rostopic", metavar="TOPIC",
                    help="rostopic written into imu.yaml (default: the analysed topic)")
     o = p.add_argument_group("output")
     o.add_argument("--json", action="store_true",
                    help="print the report as JSON on stdout (nothing else goes to stdout)")
     o.add_argument("--no-plot", action="store_true", help="do not write allan.png")
-    o.add_argument("-j", "--jobs", type=_jobs, metavar="N",
-                   help="worker processes for several inputs (default min(cpus, inputs))")
+    o.add_argument("-j", "--jobs", type=jobs_arg, metavar="N",
+                   help="worker processes for several inputs (default min(cpus, inputs); "
+                        "capped at 2 x cpus and at the number of inputs)")
     o.add_argument("-q", "--quiet", action="store_true",
                    help="no progress bar and no notes on stderr (errors are still printed)")
     o.add_argument("--progress", action="store_true",
@@ -288,7 +284,14 @@ def analysis_config(opts: Options, rostopic: str | None = None) -> Any:
 
 
 def _is_bag_dir(path: Path) -> bool:
-    return path.is_dir() and (path / "metadata.yaml").is_file()
+    try:
+        return path.is_dir() and (path / "metadata.yaml").is_file()
+    except OSError:
+        return False
+
+
+def _unlisted(acc: list[Path], exc: OSError) -> None:
+    acc.append(Path(exc.filename))
 
 
 def expand_inputs(paths: Sequence[str | os.PathLike[str]], *,
@@ -306,10 +309,15 @@ def expand_inputs(paths: Sequence[str | os.PathLike[str]], *,
     batch = len(paths) > 1
     for raw in paths:
         p = Path(raw)
-        if p.is_dir() and not _is_bag_dir(p):
+        try:
+            plain_dir = p.is_dir() and not _is_bag_dir(p)
+        except OSError:                 # unreadable: its worker reports the error row
+            plain_dir = False
+        if plain_dir:
             batch = True
             found: list[Path] = []
-            for root, dirs, files in os.walk(p):
+            unreadable: list[Path] = []   # folders os.walk cannot list: error rows, not skipped
+            for root, dirs, files in os.walk(p, onerror=functools.partial(_unlisted, unreadable)):
                 r = Path(root)
                 if skip is not None and r.resolve() == skip:
                     dirs[:] = []
@@ -321,6 +329,10 @@ def expand_inputs(paths: Sequence[str | os.PathLike[str]], *,
                 dirs.sort()
                 found.extend(r / f for f in sorted(files)
                              if Path(f).suffix.lower() in RECORDING_SUFFIXES)
+            if unreadable and unreadable[0] == p:
+                unreadable = unreadable[1:]
+                found.append(p)            # the folder itself: its worker says why
+            found.extend(unreadable)
             if not found:
                 out.append(p)  # its worker says: not a recording
             out.extend(sorted(found))
@@ -409,6 +421,9 @@ def summary_row(report: Mapping[str, Any], display: str, topic: str) -> dict[str
     status = [f"partial: {len(lost)} lost-data note(s)"] if lost else []
     if misfit:
         status.append("misfit: " + ", ".join(m.split(":")[0] for m in misfit))
+    flagged = [c["check"] for c in report.get("input", {}).get("checks") or []]
+    if flagged:
+        status.append("checks: " + ", ".join(dict.fromkeys(flagged)))
     row["status"] = "; ".join(status) or "ok"
     return row
 
@@ -419,6 +434,8 @@ def _tau_max_m(opts: Options, fs: float) -> int:
 
     assert opts.tau_max is not None
     target = opts.tau_max * fs * (1.0 - 1e-9)
+    if opts.taus == "all":          # every m: no grid to build (it would be tau_max * fs long)
+        return max(1, math.ceil(target))
     n_big = int(4.0 * opts.tau_max * fs) + 16
     m = tau_grid(n_big, fs, opts.taus, kind="oadev")
     above = m[m >= target]
@@ -449,20 +466,30 @@ def _need_text(opts: Options, cfg: Any, fs: float | None) -> str:
 def _analyse_imu(samples: Any, meta: dict[str, Any], opts: Options, display: str,
                  phase: Callable[[str], None] | None) -> dict[str, Any]:
     from allan_ros.analysis import analyze, estimate_rate
-    from allan_ros.io import timing_report
+    from allan_ros.checks import LimitError, check_grid, timing_checks
+    from allan_ros.io import InputError, timing_report
 
     topic = meta.get("topic", "")
     cfg = analysis_config(opts, topic if meta.get("storage") != "csv" else None)
     timing = timing_report(samples.t, gap_factor=opts.max_gap_factor)
     input_meta = _input_meta(meta, display, timing)
+    base = opts.time_base if meta.get("storage") != "csv" else "csv"
+    input_meta["checks"] = refuse(f"{display} {topic}", timing_checks(
+        samples.t, rate=opts.rate, time_base=base))
     try:
         fs = float(cfg.fs) if cfg.fs else estimate_rate(samples.t)
     except ValueError:
         fs = None
     try:
+        if opts.tau_max and fs and opts.taus == "all":   # the grid --tau-max asks for
+            check_grid(2 * _tau_max_m(opts, fs) + 2, "all",
+                       what=f"--tau-max {opts.tau_max:g} s with --taus all at {fs:.6g} Hz")
         report = analyze(samples, cfg, input_meta=input_meta, progress=phase)
+    except LimitError as exc:
+        raise InputError(f"{display} {topic}: {exc}") from None
     except ValueError as exc:
         raise AnalysisFailure(f"{display} {topic}: {exc}; {_need_text(opts, cfg, fs)}") from None
+    refuse(f"{display} {topic}", report["input"]["checks"])
     _check_tau_max(report, opts, cfg, display, topic)
     return report
 
@@ -487,7 +514,7 @@ def _check_tau_max(report: Mapping[str, Any], opts: Options, cfg: Any, display: 
 def _input_meta(meta: Mapping[str, Any], display: str, timing: Mapping[str, Any]
                 ) -> dict[str, Any]:
     out = {
-        "file": str(meta.get("path", display)),
+        "file": escape_name(str(meta.get("path", display))),
         "name": display,
         "topic": meta.get("topic", ""),
         "message_count": int(meta.get("message_count", timing.get("n", 0))),
@@ -514,15 +541,21 @@ def _analyse_generic(data: Any, opts: Options, display: str) -> dict[str, Any]:
     """Overlapping Allan deviation of generic CSV columns (``sensors.data``, no Kalibr)."""
     from allan_ros import allan
     from allan_ros.analysis import build_report
-    from allan_ros.io import timing_report
+    from allan_ros.checks import LimitError, check_grid, outlier_rows, timing_checks
+    from allan_ros.io import InputError, timing_report
     from allan_ros.pooling import pooled_oavar
 
     cfg = analysis_config(opts)
     fs = float(data.rate_hz)
     t = data.times()
     timing = timing_report(t, gap_factor=opts.max_gap_factor)
-    # windows: valid rows, split where the time column jumps (never interpolated)
+    found = refuse(display, timing_checks(t, rate=opts.rate, time_base="csv")
+                   if data.t is not None else [])
+    # windows: valid rows, split where the time column jumps (never interpolated); a value
+    # 1e6 robust spreads off its column's median is rejected like NaN (never in the sums)
     ok = np.asarray(data.valid, dtype=bool).copy()
+    far = outlier_rows(data.data, ok)
+    ok &= ~far
     cut = np.zeros(ok.size, dtype=bool)
     if data.t is not None and ok.size > 1:
         dt = np.diff(t)
@@ -539,15 +572,20 @@ def _analyse_generic(data: Any, opts: Options, display: str) -> dict[str, Any]:
     values = data.data
     col = values[:, 0] if values.shape[1] == 1 else values
     try:
+        check_grid(int(lengths.max()), opts.taus)
+    except LimitError as exc:
+        raise InputError(f"{display}: {exc}") from None
+    try:
         # one route for one window or many: the pooled sums and the one band rule
         m = allan.tau_grid(int(lengths.max()), fs, opts.taus, kind="oadev")
         res = pooled_oavar(col, fs, m, segments).result(fs, m, opts.confidence)
         windows = {"count": len(segments), "samples_used": int(lengths.sum()),
                    "static_time_s": float(lengths.sum()) / fs,
-                   "longest_s": float(lengths.max()) / fs, "samples_total": len(data)}
+                   "longest_s": float(lengths.max()) / fs, "samples_total": len(data),
+                   "rejected_outliers": int(np.count_nonzero(far))}
         meta = {"path": data.path, "storage": "csv", "topic": "data", "msgtype": "csv",
                 "message_count": len(data), "columns": list(data.names),
-                "lost": _masked_note(data)}
+                "lost": _masked_note(data), "checks": found}
         report = build_report({"data": res}, config=cfg, windows=windows,
                               input_meta=_input_meta(meta, display, timing))
     except ValueError as exc:
@@ -555,6 +593,7 @@ def _analyse_generic(data: Any, opts: Options, display: str) -> dict[str, Any]:
     report["analysis"]["method"] = ("overlapping Allan deviation of the integrated data, pooled "
                                     "over valid, gap-free runs (NIST SP 1065 eq. 14); IEEE Std "
                                     "952 model fit")
+    refuse(display, report["input"]["checks"])
     _check_tau_max(report, replace(opts, detect_static=False), cfg, display, "")
     return report
 
@@ -564,7 +603,7 @@ def _masked_note(data: Any) -> list[str]:
     if not n:
         return []
     first = int(np.argmin(data.valid)) + 1
-    return [f"{n} CSV rows with NaN/empty cells masked (first: data row {first}); windows are "
+    return [f"{n} CSV rows with NaN/inf/empty cells masked (first: data row {first}); windows are "
             f"split there, nothing is interpolated"]
 
 
@@ -593,7 +632,7 @@ def _read(path: Path, opts: Options, progress: Any | None
             return {}, data, []
         samples = data.to_imu(drop_invalid=True)
         if len(samples) == 0:
-            raise InputError(f"{path}: no valid rows (every row has a NaN or empty cell)")
+            raise InputError(f"{path}: no valid rows (every row has a NaN, inf or empty cell)")
         meta = {"path": str(path), "storage": "csv", "topic": "csv", "msgtype": "csv",
                 "message_count": len(samples), "rows": len(data), "n_masked_rows": data.n_invalid,
                 "columns": list(data.names), "time_base": "csv", "lost": _masked_note(data)}
@@ -619,6 +658,7 @@ def _read(path: Path, opts: Options, progress: Any | None
     return got, None, errors
 
 
+@quiet
 def process_input(path: str | os.PathLike[str], out_dir: str | os.PathLike[str],
                   opts: Options, display: str | None = None, *,
                   interactive: bool = False) -> Outcome:
@@ -689,6 +729,9 @@ def process_input(path: str | os.PathLike[str], out_dir: str | os.PathLike[str],
         shown_topic = "" if topic == "csv" else topic
         try:
             report = run()
+        except InputError as exc:       # a refused conflict or limit: exit 2, one line
+            res.fail(EXIT_USAGE, display, shown_topic, _one_line(exc))
+            continue
         except AnalysisFailure as exc:
             res.fail(EXIT_FAILURE, display, shown_topic, str(exc))
             continue
@@ -739,6 +782,7 @@ def _notes(report: Mapping[str, Any], display: str, topic: str) -> list[str]:
     timing = inp.get("timing", {})
     where = f"{display} {topic}".strip()
     out = [f"{PROG}: warning: {where}: lost data: {note}" for note in inp.get("lost") or []]
+    out += [f"{PROG}: warning: {where}: {c['message']}" for c in inp.get("checks") or []]
     if timing.get("n_gaps"):
         out.append(f"{PROG}: note: {where}: {timing['n_gaps']} gap(s) in the stamps; windows "
                    "are split there (no interpolation)")
@@ -758,17 +802,18 @@ def _cell(v: Any) -> str:
         if not math.isfinite(v):
             return ""
         return f"{v:.4g}" if 1e-2 <= abs(v) < 1e5 else f"{v:.3e}"
-    return str(v)
+    return escape_name(str(v))
 
 
 def summary_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    """``summary.csv`` text (full float precision)."""
+    """``summary.csv`` text (full float precision; non-UTF-8 names escaped)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(SUMMARY_FIELDS)
     for r in rows:
         w.writerow(["" if r.get(k) is None else (repr(r[k]) if isinstance(r[k], float)
-                                                  else r[k]) for k in SUMMARY_FIELDS])
+                                                  else escape_name(str(r[k])))
+                    for k in SUMMARY_FIELDS])
     return buf.getvalue()
 
 
@@ -789,9 +834,10 @@ def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def _err(text: str) -> None:
-    print(text, file=sys.stderr)
+    print(escape_name(text), file=sys.stderr)
 
 
+@quiet
 def main(argv: list[str] | None = None) -> int:
     """Run ``allan_offline``; returns the exit code (0 ok, 1 analysis failure, 2 usage/input)."""
     parser = build_parser()
@@ -804,9 +850,14 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help
         return int(exc.code or 0) if isinstance(exc.code, int) else EXIT_USAGE
 
+    from allan_ros.checks import out_conflict
     from allan_ros.plot import MISSING_MATPLOTLIB
     from allan_ros.report import atomic_write_text, report_json, safe_join
 
+    bad_out = out_conflict(args.out, args.inputs)
+    if bad_out:
+        _err(f"{PROG}: error: {bad_out}")
+        return EXIT_USAGE
     out_root = Path(args.out)
     try:
         out_root.mkdir(parents=True, exist_ok=True)
@@ -815,12 +866,14 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     paths, batch = expand_inputs(args.inputs, exclude=out_root)
     names = input_names(paths) if batch else [""]
-    displays = [str(p) for p in paths]
+    displays = [escape_name(str(p)) for p in paths]
     outcomes: list[Outcome] = []
     if not batch:
         outcomes.append(process_input(paths[0], out_root, opts, displays[0], interactive=True))
     else:
-        jobs = args.jobs or max(1, min(os.cpu_count() or 1, len(paths)))
+        jobs, note = cap_jobs(args.jobs, len(paths), os.cpu_count() or 1)
+        if note and not opts.quiet:
+            _err(f"{PROG}: note: {note}")
         try:
             dirs = [safe_join(out_root, n) for n in names]
         except ValueError as exc:
@@ -882,6 +935,7 @@ __all__ = [
     "SUMMARY_FIELDS",
     "Options",
     "build_parser",
+    "escape_name",
     "expand_inputs",
     "format_table",
     "input_names",

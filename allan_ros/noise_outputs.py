@@ -10,7 +10,7 @@ fit itself is :mod:`allan_ros.noise_model`.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -34,9 +34,12 @@ _G0 = 9.80665
 _DEG = 180.0 / math.pi
 
 
-def _kalibr_value(fits: Sequence[AxisFit], name: str, mode: str) -> tuple[float, list[int]]:
+def _kalibr_value(fits: Sequence[AxisFit], name: str, mode: str,
+                  exclude: Sequence[int] = ()) -> tuple[float, list[int]]:
     vals, flagged = [], []
     for i, f in enumerate(fits):
+        if i in exclude:
+            continue
         term = f.terms[name]
         v = term.value if term.identifiable else term.hi95
         if not term.identifiable:
@@ -50,7 +53,8 @@ def _kalibr_value(fits: Sequence[AxisFit], name: str, mode: str) -> tuple[float,
 
 
 def kalibr_block(gyro_fits: Sequence[AxisFit], accel_fits: Sequence[AxisFit], fs: float, *,
-                 rostopic: str = "/imu/data_raw", mode: str = "max") -> dict[str, Any]:
+                 rostopic: str = "/imu/data_raw", mode: str = "max",
+                 exclude: Mapping[str, Sequence[int]] | None = None) -> dict[str, Any]:
     """Kalibr ``imu.yaml`` values (continuous-time densities, SI).
 
     Parameters
@@ -62,6 +66,9 @@ def kalibr_block(gyro_fits: Sequence[AxisFit], accel_fits: Sequence[AxisFit], fs
     rostopic : str
     mode : {'max', 'mean'}
         Worst axis (default) or mean over axes.
+    exclude : mapping, optional
+        ``{'gyro': [2], 'accel': []}``: axis indices left out (dead axes,
+        :func:`allan_ros.checks.dead_axes`); a note names them.
 
     Returns
     -------
@@ -83,13 +90,19 @@ def kalibr_block(gyro_fits: Sequence[AxisFit], accel_fits: Sequence[AxisFit], fs
     out: dict[str, Any] = {}
     notes: list[str] = []
     axes = "xyz"
-    for key, fits, name in (
-        ("accelerometer_noise_density", accel_fits, "white_noise"),
-        ("accelerometer_random_walk", accel_fits, "random_walk"),
-        ("gyroscope_noise_density", gyro_fits, "white_noise"),
-        ("gyroscope_random_walk", gyro_fits, "random_walk"),
+    skip = {k: sorted({int(i) for i in v}) for k, v in (exclude or {}).items()}
+    for sensor, left_out in skip.items():
+        if left_out:
+            ax = ", ".join(axes[i] if i < 3 else f"c{i}" for i in left_out)
+            notes.append(f"{sensor} axis {ax} left out: constant in every static window "
+                         "(a dead or stuck channel)")
+    for key, fits, name, sensor in (
+        ("accelerometer_noise_density", accel_fits, "white_noise", "accel"),
+        ("accelerometer_random_walk", accel_fits, "random_walk", "accel"),
+        ("gyroscope_noise_density", gyro_fits, "white_noise", "gyro"),
+        ("gyroscope_random_walk", gyro_fits, "random_walk", "gyro"),
     ):
-        v, flagged = _kalibr_value(fits, name, mode)
+        v, flagged = _kalibr_value(fits, name, mode, skip.get(sensor, ()))
         out[key] = v
         if flagged:
             ax = ", ".join(axes[i] if i < 3 else f"c{i}" for i in flagged)

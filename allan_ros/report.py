@@ -2,7 +2,9 @@
 
 Every file is written atomically: the text goes to a temporary file in the same directory, is
 flushed and fsync'ed, then renamed over the target (``os.replace`` is atomic on POSIX), so a
-crash or a kill mid-save leaves either the old file or the new one, never half a file.
+crash or a kill mid-save leaves either the old file or the new one, never half a file. A set
+(:func:`write_outputs`) is written whole into a temporary folder first and then renamed in,
+so a full disk mid-write leaves the previous set, never a mix of two runs.
 
 Output names never come from the input: topic names and frame ids are reduced to a safe slug
 (:func:`safe_name`) and every path is checked to stay inside the output directory
@@ -42,6 +44,7 @@ import json
 import math
 import os
 import re
+import shutil
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -207,30 +210,67 @@ def _fmt(v: Any) -> str:
     return repr(f) if math.isfinite(f) else ""
 
 
+_SET = ("imu.yaml", "report.json", "allan.csv", "allan.png")
+"""The files of one output set (with a prefix: ``<prefix>_imu.yaml`` ...)."""
+
+
 def write_outputs(report: Mapping[str, Any], out_dir: str | os.PathLike[str], *,
                   prefix: str = "", plot: bool = True) -> dict[str, Path]:
     """Write ``imu.yaml`` (when the report has a Kalibr block), ``report.json``, ``allan.csv``
-    and, when matplotlib is installed and ``plot`` is true, ``allan.png``, all atomically.
+    and, when matplotlib is installed and ``plot`` is true, ``allan.png`` as one set.
 
-    ``prefix`` (already passed through :func:`safe_name` here) distinguishes several IMUs of one
-    input in the same directory. Returns the written paths by kind; ``plot_error`` explains a
-    missing plot.
+    The whole set is first written into a temporary folder inside ``out_dir`` (each file
+    fsync'ed); only when every file is on disk are they renamed over the previous set, and
+    files of the previous set that the new one lacks (an ``allan.png`` after ``--no-plot``,
+    an ``imu.yaml`` of an IMU report) are removed. A full disk or any error while writing
+    leaves the previous set untouched; renames need no space, so what remains is the
+    moment of the renames themselves. ``prefix`` (passed through :func:`safe_name`)
+    distinguishes several IMUs of one input in the same directory. Returns the written
+    paths by kind.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pre = f"{safe_name(prefix)}_" if prefix else ""
-    written: dict[str, Path] = {}
+    contents: dict[str, bytes] = {}
     kalibr = report.get("kalibr")
     if kalibr:
-        written["imu.yaml"] = atomic_write_text(
-            safe_join(out, f"{pre}imu.yaml"), kalibr_yaml(kalibr, report.get("kalibr_notes")))
-    written["report.json"] = atomic_write_text(safe_join(out, f"{pre}report.json"),
-                                               report_json(report))
-    written["allan.csv"] = atomic_write_text(safe_join(out, f"{pre}allan.csv"), curves_csv(report))
+        contents["imu.yaml"] = kalibr_yaml(kalibr, report.get("kalibr_notes")).encode("utf-8")
+    contents["report.json"] = report_json(report).encode("utf-8")
+    contents["allan.csv"] = curves_csv(report).encode("utf-8")
     if plot:
         from allan_ros import plot as plot_mod
 
         png = plot_mod.render_png(report)
         if png is not None:
-            written["allan.png"] = atomic_write_bytes(safe_join(out, f"{pre}allan.png"), png)
+            contents["allan.png"] = png
+    targets = {kind: safe_join(out, f"{pre}{kind}") for kind in _SET}
+    base = targets["report.json"].parent
+    for stale in base.glob(f".{pre}allan-set.*"):    # left by a killed writer
+        shutil.rmtree(stale, ignore_errors=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{pre}allan-set.", dir=base))
+    try:
+        for kind, data in contents.items():
+            with open(stage / kind, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        written: dict[str, Path] = {}
+        for kind, target in targets.items():     # the swap: renames only, no new data
+            if kind in contents:
+                os.replace(stage / kind, target)
+                written[kind] = target
+            elif target.is_file() or target.is_symlink():
+                target.unlink()
+        _fsync_dir(base)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
     return written
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        dfd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from allan_ros.allan import AllanResult
+from allan_ros.checks import implausible_mask
 from allan_ros.pooling import AllanAccumulator, check_fs, check_m, m_grid
 from allan_ros.samples import ImuSamples
 from allan_ros.segments import (
@@ -155,8 +156,10 @@ class StreamCounters:
     """Counters of a :class:`StreamingAnalyzer` since construction or :meth:`reset`.
 
     ``accepted``: samples that passed every check (stamp order, finite, not saturated).
-    ``rejected_nan``: NaN/inf stamp or value. ``rejected_out_of_order`` / ``rejected_duplicate``:
-    stamp below / equal to the latest one (dropped). ``saturated``: at a saturation limit.
+    ``rejected_nan``: NaN/inf stamp or value, or a value no IMU can measure
+    (:func:`allan_ros.checks.implausible_mask`: beyond 1e3 rad/s or 1e4 m/s^2).
+    ``rejected_out_of_order`` / ``rejected_duplicate``: stamp below / equal to the latest one
+    (dropped). ``saturated``: at a saturation limit.
     ``gaps``: stamp steps above ``max_gap_factor / fs``. ``windows``: static windows opened
     (committed). ``static_time_s``: committed samples / fs [s]. ``rate_changes``: resets on a
     sample-rate change.
@@ -333,6 +336,7 @@ class StreamingAnalyzer:
         if tt.shape[0] == 0:
             return events
         finite = fin_t & np.isfinite(g).all(axis=1) & np.isfinite(a).all(axis=1)
+        finite &= ~implausible_mask(g, a)   # beyond any IMU's range: rejected like NaN
         sat = finite & saturated_mask(g, a, self.config.gyro_limit, self.config.accel_limit)
         bad = ~finite | sat
         c["rejected_nan"] += int((~finite).sum())

@@ -261,12 +261,10 @@ def test_batch_parallel_with_one_bad_input(tmp_path: Path,
         (one / "report.json").read_text())["sensors"]
     for name in ("robot1", "robot2"):
         assert name in stdout
-    # an output directory inside the scanned directory is not scanned (its CSVs are no input)
+    # an output directory inside the scanned directory is refused (its CSVs would be input)
     inner = fleet / "results"
-    for _ in range(2):
-        code, _o, err = run(capsys, fleet, "--out", inner, "--jobs", "1", "--no-plot", "-q")
-        assert code == 2
-        assert len(list(csv.DictReader((inner / "summary.csv").open()))) == 3
+    code, _o, err = run(capsys, fleet, "--out", inner, "--jobs", "1", "--no-plot", "-q")
+    assert code == 2 and "inside the input folder" in err and not inner.exists()
 
 
 def test_input_names_unique_and_safe(tmp_path: Path) -> None:
@@ -370,7 +368,7 @@ def test_bad_inputs_exit_2_one_line(tmp_path: Path, capsys: pytest.CaptureFixtur
         ([fake_mcap], "not an MCAP file"),
         ([wrong, "--topic", "/str"], "std_msgs/msg/String"),
         ([wrong, "--topic", "/nope"], "no topic '/nope'"),
-        ([with_empty, "--topic", "/imu/empty"], "no readable messages"),
+        ([with_empty, "--topic", "/imu/empty"], "is empty (0 messages)"),
         ([tmp_path / "emptydir"], "not a rosbag2 directory"),
     ]
     for args, text in cases:

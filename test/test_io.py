@@ -363,11 +363,11 @@ def test_no_imu_topic(tmp_path: Path) -> None:
 def test_empty_topic(tmp_path: Path) -> None:
     a, _ = make(10, seed=12)
     path = write_mcap(tmp_path / "e.mcap", {"/imu/empty": ImuSamples.empty(), "/imu/a": a})
-    with pytest.raises(InputError, match="'/imu/empty' has no readable messages"):
+    with pytest.raises(InputError, match=r"'/imu/empty' is empty \(0 messages\)"):
         read_imu(path, topic="/imu/empty")
     assert list(read_imu(path, topic="*")) == ["/imu/a"]  # empty ones skipped under '*'
     bag = write_rosbag2(tmp_path / "bag", {"/imu/empty": ImuSamples.empty()}, storage="sqlite3")
-    with pytest.raises(InputError, match="no readable messages"):
+    with pytest.raises(InputError, match=r"is empty \(0 messages\)"):
         read_imu(bag)
 
 

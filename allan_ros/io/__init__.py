@@ -251,11 +251,32 @@ _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
 def _sniff(path: Path) -> str:
-    """Storage kind of ``path``: 'mcap', 'mcap-dir', 'sqlite3', 'sqlite3-dir', 'ros1', 'csv'."""
+    """Storage kind of ``path``: 'mcap', 'mcap-dir', 'sqlite3', 'sqlite3-dir', 'ros1', 'csv'.
+
+    Only regular files are ever opened: a FIFO, device or socket (alone, or inside a bag
+    directory) is refused from its ``stat``, so a read can never block on it.
+    """
+    from allan_ros.checks import not_regular
+
+    if str(path) == "-":
+        raise InputError("-: reading a recording from stdin is not supported (the readers "
+                         "seek); save it to a file and pass its path")
     if not path.exists():
         raise InputError(f"{path}: no such file or directory")
+    what = not_regular(path)
+    if what:
+        raise InputError(f"{path}: {what}, not a regular file: refused (reading it could block "
+                         "forever); save the recording to a file and pass its path")
     if path.is_dir():
         meta = path / "metadata.yaml"
+        try:
+            inner = [f for f in sorted(path.iterdir()) if not_regular(f)
+                     and f.suffix.lower() in (".mcap", ".db3", ".yaml", ".zstd")]
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read the folder ({exc.strerror or exc})") from None
+        if inner:
+            raise InputError(f"{inner[0]}: {not_regular(inner[0])}, not a regular file: "
+                             "refused (reading it could block forever)")
         if meta.is_file():
             from allan_ros.io.bags import rosbag2_storage
 
@@ -353,7 +374,8 @@ def read_bag(
             "time_base": "csv",
             "reader": "csv",
             "lost": (
-                [f"{data.n_invalid} rows with NaN/empty cells dropped"] if data.n_invalid else []
+                [f"{data.n_invalid} rows with NaN/inf/empty cells dropped"]
+                if data.n_invalid else []
             ),
             "n_lost_messages": int(data.n_invalid),
             "notes": [],

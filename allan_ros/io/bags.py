@@ -28,6 +28,8 @@ from allan_ros.io import (
 from allan_ros.samples import ImuSamples
 
 _MAX_METADATA_BYTES = 16 << 20
+_MAX_YAML_NODES = 1_000_000
+"""Most YAML nodes ``metadata.yaml`` may expand to (aliases counted at their full size)."""
 
 
 @functools.lru_cache(maxsize=1)
@@ -57,7 +59,9 @@ def rosbag2_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     except OSError as exc:
         raise InputError(f"{meta}: cannot read ({exc.strerror or exc})") from None
     try:
-        doc = YAML(typ="safe").load(text)
+        safe = YAML(typ="safe")
+        _check_yaml_size(safe, text, meta)
+        doc = safe.load(text)
     except YAMLError as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError(f"{meta}: not valid YAML ({first})") from None
@@ -65,6 +69,44 @@ def rosbag2_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(info, dict):
         raise InputError(f"{meta}: no rosbag2_bagfile_information block")
     return info
+
+
+def _check_yaml_size(yaml: Any, text: str, where: Path, limit: int = _MAX_YAML_NODES) -> None:
+    """Refuse a YAML text whose nodes, with every alias expanded, exceed ``limit``.
+
+    A "billion laughs" document (nested aliases, a few hundred bytes) loads fast into shared
+    references but explodes in whatever walks it (``str()``, a copy, a writer): the expanded
+    size is counted on the parser's event stream (linear in the text) before anything is built.
+    """
+    from ruamel.yaml.events import (
+        AliasEvent,
+        CollectionEndEvent,
+        CollectionStartEvent,
+        ScalarEvent,
+    )
+
+    sizes: dict[str, int] = {}
+    stack: list[list[Any]] = [[None, 0]]   # [anchor, nodes so far]: the stream, open nodes
+    for ev in yaml.parse(text):
+        if isinstance(ev, CollectionStartEvent):
+            stack.append([ev.anchor, 1])
+            continue
+        if isinstance(ev, ScalarEvent):
+            size = 1
+            if ev.anchor:
+                sizes[ev.anchor] = 1
+        elif isinstance(ev, AliasEvent):
+            size = sizes.get(ev.anchor, 1)
+        elif isinstance(ev, CollectionEndEvent) and len(stack) > 1:
+            anchor, size = stack.pop()
+            if anchor:
+                sizes[anchor] = size
+        else:
+            continue
+        stack[-1][1] += size   # a parent counts its children expanded: sizes only grow
+        if stack[-1][1] > limit:
+            raise InputError(f"{where}: YAML expands to more than {limit:,} nodes (nested "
+                             "aliases: a 'billion laughs' document), not a rosbag2 metadata file")
 
 
 def rosbag2_storage(path: str | os.PathLike[str]) -> str:
@@ -216,6 +258,8 @@ def read_rosbags(
         if not rows:
             if topic == "*" and len(topics) > 1:
                 continue
+            if not lost:
+                raise InputError(f"{p}: topic {t!r} is empty (0 messages)")
             why = f"; {lost[0]}" if lost else ""
             raise InputError(f"{p}: topic {t!r} has no readable messages{why}")
         log_a = np.array([r[0] for r in rows], np.int64)

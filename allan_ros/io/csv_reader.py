@@ -18,8 +18,8 @@ Integer nanosecond time columns are parsed as int64 so that epoch stamps keep th
 
 Missing values
 --------------
-Empty cells, ``nan``, ``NA``, ``null`` become NaN; rows with a NaN in the time or data columns
-are flagged in ``CsvData.valid`` (``nan_policy='mask'``, default) or rejected
+Empty cells, ``nan``, ``NA``, ``null`` become NaN; rows with a NaN or an infinite value in the
+time or data columns are flagged in ``CsvData.valid`` (``nan_policy='mask'``, default) or rejected
 (``nan_policy='raise'``). Nothing is interpolated.
 """
 
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -163,6 +164,31 @@ def _parse_columns(columns: str | Sequence[str]) -> list[str]:
     return out
 
 
+_NUMBER_START = "0123456789+-.eEinfaINFA\"'"
+"""Characters a cell (a number, nan, inf, a quote) can start or contain: never a separator
+or a comment prefix."""
+
+_DELIMITER_NAMES = {"\\t": "\t", "tab": "\t", "comma": ",", "semicolon": ";", "space": " "}
+
+
+def check_delimiter(delimiter: str) -> str:
+    """A valid field separator: one character that cannot be part of a number or a line.
+
+    ``'\\t'`` (a typed backslash-t) and the names tab, comma, semicolon, space are accepted.
+    ValueError (one line) for anything else: several characters, a line break, a digit, a
+    sign, '.', 'e', the comment character '#', a quote, a control character.
+    """
+    if not isinstance(delimiter, str):
+        raise ValueError(f"delimiter must be a string, got {type(delimiter).__name__}")
+    d = _DELIMITER_NAMES.get(delimiter.lower(), delimiter)
+    if len(d) != 1:
+        raise ValueError(f"delimiter must be one character (or tab), got {delimiter!r}")
+    if d in _NUMBER_START + "#\r\n" or (not d.isprintable() and d != "\t"):
+        raise ValueError(f"delimiter {delimiter!r} cannot separate numbers (a line break, "
+                         "digit, sign, '.', 'e', quote, '#' or control character)")
+    return d
+
+
 def _split(line: str, delimiter: str | None) -> list[str]:
     return line.split(delimiter) if delimiter is not None else line.split()
 
@@ -262,7 +288,8 @@ def read_csv(
     nan_policy : {'mask', 'raise'}
         'mask': flag rows with NaN in ``valid``; 'raise': InputError naming the first such row.
     comments : str
-        Lines starting with this are skipped.
+        Lines starting with this are skipped; it must not be able to start a cell (a digit,
+        sign, '.', nan, inf, quote) nor contain the delimiter (ValueError).
 
     Returns
     -------
@@ -288,6 +315,13 @@ def read_csv(
         raise ValueError(f"nan_policy must be 'mask' or 'raise', got {nan_policy!r}")
     if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"rate_hz must be a positive number, got {rate_hz!r}")
+    if delimiter is not None:
+        delimiter = check_delimiter(delimiter)
+    if (not isinstance(comments, str) or not comments or any(c in comments for c in "\r\n")
+            or comments[0] in _NUMBER_START or comments[0].isspace()
+            or (delimiter is not None and delimiter in comments)):
+        raise ValueError(f"comments must be a prefix that no number, empty cell or line break "
+                         f"can start with and without the delimiter, got {comments!r}")
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such file")
@@ -328,10 +362,12 @@ def read_csv(
     try:
         # all columns, then select: a row with a cell too many or too few makes loadtxt fail
         # and the line-by-line parser name it (usecols would silently ignore extra cells)
-        table = np.loadtxt(
-            p, delimiter=delimiter, skiprows=skip, comments=comments,
-            ndmin=2, dtype=np.float64, encoding="utf-8-sig",
-        )
+        with warnings.catch_warnings():   # "input contained no data": said below, once
+            warnings.simplefilter("ignore")
+            table = np.loadtxt(
+                p, delimiter=delimiter, skiprows=skip, comments=comments,
+                ndmin=2, dtype=np.float64, encoding="utf-8-sig",
+            )
         if table.shape[1] != ncols:
             raise ValueError("column count differs from the first line")
         table = table[:, usecols]
@@ -358,13 +394,13 @@ def read_csv(
             data[:, j] *= _GYRO_UNITS[gyro_unit]
         elif n in ("ax", "ay", "az"):
             data[:, j] *= _ACCEL_UNITS[accel_unit]
-    valid = np.asarray(~np.isnan(data).any(axis=1), dtype=bool)
+    valid = np.asarray(np.isfinite(data).all(axis=1), dtype=bool)   # NaN, inf, empty
     if t is not None:
-        valid &= ~np.isnan(t)
+        valid &= np.isfinite(t)
     if nan_policy == "raise" and not valid.all():
         row = int(np.argmin(valid))
         raise InputError(
-            f"{p}: {int(np.count_nonzero(~valid))} rows with NaN or empty cells "
+            f"{p}: {int(np.count_nonzero(~valid))} rows with NaN, inf or empty cells "
             f"(first: data row {row + 1})"
         )
     if rate_hz is None:
@@ -385,10 +421,12 @@ def _ns_column(
 ) -> np.ndarray:
     """Re-read an integer-nanosecond time column exactly (int64) -> seconds."""
     try:
-        ns = np.loadtxt(
-            path, delimiter=delimiter, skiprows=skip, usecols=[col], comments=comments,
-            ndmin=1, dtype=np.int64, encoding="utf-8-sig",
-        ).reshape(-1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ns = np.loadtxt(
+                path, delimiter=delimiter, skiprows=skip, usecols=[col], comments=comments,
+                ndmin=1, dtype=np.int64, encoding="utf-8-sig",
+            ).reshape(-1)
     except ValueError:
         return fallback * 1e-9
     if ns.shape != fallback.shape:
@@ -396,4 +434,4 @@ def _ns_column(
     return stamps_to_seconds(ns // 1_000_000_000, ns % 1_000_000_000)
 
 
-__all__ = ["G0", "IMU_COLUMNS", "CsvData", "read_csv"]
+__all__ = ["G0", "IMU_COLUMNS", "CsvData", "check_delimiter", "read_csv"]

@@ -852,8 +852,12 @@ def read_mcap(
     if not p.exists():
         raise InputError(f"{p}: no such file or directory")
     scan = _scan(p, decode=True, progress=progress)
+    available = dict(scan.topic_types)
+    for fp in mcap_files(p):   # a channel without messages is only in the summary
+        for t, (ty, _n) in (_summary_topics(fp) or {}).items():
+            available.setdefault(t, ty)
     try:
-        topics = select_topics(scan.topic_types, topic, p)
+        topics = select_topics(available, topic, p)
     except InputError as exc:
         if scan.lost:
             raise InputError(f"{exc} [{scan.lost[0]}]") from None
@@ -879,6 +883,8 @@ def read_mcap(
         if acc.count == 0:
             if topic == "*" and len(topics) > 1:
                 continue
+            if not lost and listed.get(t, 0) <= 0:
+                raise InputError(f"{p}: topic {t!r} is empty (0 messages)")
             why = f"; {lost[-1]}" if lost else ""
             raise InputError(f"{p}: topic {t!r} has no readable messages{why}")
         samples, extra = _finish(acc, time_base)
