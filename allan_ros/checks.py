@@ -83,6 +83,9 @@ IRREGULAR_FRACTION = 0.2
 """More than this fraction of irregular steps is reported (mixed or bursty publishers)."""
 
 
+_BLOCK_ROWS = 1 << 18
+
+
 class LimitError(ValueError):
     """A size the input asks for exceeds a stated limit (the CLI exits 2 with one line)."""
 
@@ -109,17 +112,23 @@ def implausible_mask(gyro: np.ndarray, accel: np.ndarray, *,
     Returns
     -------
     ndarray of bool, shape (n,)
-        True where ``|gyro| > gyro_max`` or ``|accel| > accel_max`` in any component (NaN/inf
-        are not flagged here: callers reject them already).
+        True where ``|gyro| > gyro_max`` or ``|accel| > accel_max`` in any component (an inf
+        too; NaN is not flagged here: callers reject it already).
     """
     g = np.asarray(gyro, dtype=np.float64)
     a = np.asarray(accel, dtype=np.float64)
+    g = g.reshape(g.shape[0], -1) if g.ndim else g.reshape(1, 1)
+    a = a.reshape(a.shape[0], -1) if a.ndim else a.reshape(1, 1)
+    out = np.zeros(g.shape[0], dtype=bool)
+    step = _BLOCK_ROWS          # blocks: the temporaries stay small for a 36 M-sample record
     with np.errstate(invalid="ignore"):
-        bad = (np.abs(g) > gyro_max) & np.isfinite(g)
-        out = bad.any(axis=-1) if bad.ndim > 1 else bad
-        bad_a = (np.abs(a) > accel_max) & np.isfinite(a)
-        out = out | (bad_a.any(axis=-1) if bad_a.ndim > 1 else bad_a)
-    return np.asarray(out, dtype=bool).reshape(-1)
+        for i in range(0, g.shape[0], step):
+            o = out[i:i + step]   # a view; column by column is the fast way in numpy
+            # NaN compares False (rejected elsewhere); inf is flagged too, harmlessly
+            for x, lim in ((g, gyro_max), (a, accel_max)):
+                for j in range(x.shape[1]):
+                    o |= np.abs(x[i:i + step, j]) > lim
+    return out
 
 
 def reject_implausible(samples: ImuSamples) -> tuple[ImuSamples, int]:

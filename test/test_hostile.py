@@ -522,3 +522,19 @@ def test_fuzz_csv_reader_options(tmp_path: Path, values: list, k: int, delim: st
     if tcol:
         rows_ok &= ~np.isnan(table[:, tcol[0]])
     assert np.array_equal(data.valid, rows_ok)
+
+
+def test_generic_csv_outlier_is_rejected_like_nan(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    y = np.random.default_rng(17).normal(0.0, 1e-9, 2000)
+    y[900] = 1e308
+    p = tmp_path / "clock.csv"
+    p.write_text("".join(f"{float(v)!r}\n" for v in y))
+    code, _out, err = run_cli(capsys, str(p), "--columns", "y", "--rate", "1", "--out",
+                              str(tmp_path / "o"))
+    assert code == 0, err
+    rep = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert rep["analysis"]["windows"]["rejected_outliers"] == 1
+    assert [c["check"] for c in rep["input"]["checks"]] == ["implausible_values"]
+    dev = rep["sensors"]["data"]["axes"]["c0"]["curve"]["dev"]
+    assert all(math.isfinite(d) and d < 1e-8 for d in dev)
