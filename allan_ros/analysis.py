@@ -198,7 +198,8 @@ def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
         },
         "sensors": sensors,
     }
-    if "gyro" in fits and "accel" in fits and fs:
+    alive = all(len(dead[s]) < len(fits[s]) for s in ("gyro", "accel") if s in fits)
+    if "gyro" in fits and "accel" in fits and fs and alive:   # no block from a dead sensor
         kal = kalibr_block(fits["gyro"], fits["accel"], fs, rostopic=config.rostopic,
                            mode=config.kalibr_mode, exclude=dead)
         notes = list(kal.pop("notes", []) or [])

@@ -21,7 +21,8 @@ Allan sums:
 * **Timing conflicts** (:func:`timing_checks`): a given rate that contradicts the stamps,
   stamps that are not increasing (zero or shuffled ``header.stamp``), more samples than the
   median stamp period allows (two publishers interleaved on one topic), irregular steps;
-  :func:`result_checks`: a dead (exactly constant) axis, static time longer than the record.
+  :func:`result_checks`: a dead (exactly constant) axis or sensor, static time longer than
+  the record.
 
 Each check is a dict ``{"check": name, "severity": "error" | "warning", "message": text}``; the
 message names the likely cause and the option that fixes it. The CLI refuses on an error
@@ -344,6 +345,13 @@ def result_checks(report: Mapping[str, Any], *, rate: float | None = None
         if not devs:
             continue
         dead = dead_axes(np.column_stack([np.asarray(d, dtype=np.float64) for d in devs]))
+        if dead and len(dead) == len(devs):
+            out.append(_check(
+                "dead_sensor", "error",
+                f"every {sensor} axis is constant in every static window (a dead sensor, or a "
+                "recording of zeros): there is no noise to analyse; check the sensor, the "
+                "topic (--topic) or the columns (--columns)"))
+            continue
         tail = " and it is left out of imu.yaml" if sensor in ("gyro", "accel") else ""
         for i in dead:
             name = names[i] if i < len(names) else axes[i % 3]

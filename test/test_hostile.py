@@ -538,3 +538,16 @@ def test_generic_csv_outlier_is_rejected_like_nan(tmp_path: Path,
     assert [c["check"] for c in rep["input"]["checks"]] == ["implausible_values"]
     dev = rep["sensors"]["data"]["axes"]["c0"]["curve"]["dev"]
     assert all(math.isfinite(d) and d < 1e-8 for d in dev)
+
+
+def test_a_dead_sensor_is_refused_naming_it(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    s = make(3000, seed=18)
+    path = write_mcap(tmp_path / "z.mcap",
+                      {"/imu": ImuSamples(s.t, np.zeros_like(s.gyro), s.accel, "imu")})
+    rep = analyze(ImuSamples(s.t, np.zeros_like(s.gyro), s.accel, "imu"))
+    assert "kalibr" not in rep            # no imu.yaml from a dead gyro, live or offline
+    code, _out, err = run_cli(capsys, str(path), "--out", str(tmp_path / "o"), "-q")
+    lines = error_lines(err)
+    assert code == 2 and len(lines) == 1 and "every gyro axis is constant" in lines[0]
+    assert "record at least" not in lines[0]
