@@ -26,6 +26,15 @@ import numpy as np
 
 from allan_ros import __version__
 from allan_ros.allan import AllanResult, tau_grid
+from allan_ros.checks import (
+    ACCEL_MAX_M_S2,
+    GYRO_MAX_RAD_S,
+    SPREAD_FACTOR,
+    check_grid,
+    dead_axes,
+    reject_implausible,
+    result_checks,
+)
 from allan_ros.fit_range import fit_in_range
 from allan_ros.noise_outputs import axis_fit_to_dict, discrete_time, kalibr_block
 from allan_ros.pooling import pooled_oavar
@@ -98,6 +107,8 @@ def allan_results(samples: ImuSamples, config: AnalysisConfig,
     if len(samples) < 3:
         raise ValueError(f"record too short: {len(samples)} samples")
     fs = float(config.fs) if config.fs else estimate_rate(samples.t)
+    # non-finite and physically impossible values end their window, never reach the sums
+    samples, n_implausible = reject_implausible(samples)
     segments = static_segments(samples, config.detector, max_gap_factor=config.max_gap_factor,
                                fs=fs, detect_static=config.detect_static)
     lengths = np.array([b - a for a, b in segments], dtype=np.int64)
@@ -106,6 +117,7 @@ def allan_results(samples: ImuSamples, config: AnalysisConfig,
             "no static window long enough for an Allan analysis: "
             f"{len(samples)} samples, longest static window {int(lengths.max(initial=0))}"
         )
+    check_grid(int(lengths.max()), config.taus)   # LimitError before any allocation
     m = tau_grid(int(lengths.max()), fs, config.taus, kind="oadev")
     results: dict[str, AllanResult] = {}
     n_used = int(lengths.sum())
@@ -120,6 +132,7 @@ def allan_results(samples: ImuSamples, config: AnalysisConfig,
         "static_time_s": n_used / fs,
         "longest_s": int(lengths.max()) / fs,
         "samples_total": len(samples),
+        "rejected_implausible": n_implausible,
     }
     return results, windows
 
@@ -137,7 +150,8 @@ def analyze(samples: ImuSamples, config: AnalysisConfig | None = None, *,
     stamps = stamp_check(samples.t, results["gyro"].fs)
     report["input"]["stamps"] = stamps
     if stamps["note"]:
-        report["input"].setdefault("warnings", []).append(stamps["note"])
+        report["input"].setdefault("checks", []).append(
+            {"check": "rounded_stamps", "severity": "warning", "message": stamps["note"]})
     report["analysis"]["compute_time_s"] = time.perf_counter() - t0
     return report
 
@@ -156,8 +170,11 @@ def stamp_check(t: np.ndarray, fs_used: float) -> dict[str, Any]:
     median = float(1.0 / np.median(dt)) if dt.size else float("nan")
     res = stamp_resolution(tt)
     period = 1.0 / fs_used
-    uneven = dt.size > 1 and float(np.ptp(dt[dt < 1.5 * period])) > 1e-9 * period
-    rounded = res is not None and res > 0.01 * period and uneven
+    # rounding matters where the steps differ by whole resolution units (a grid that is exactly
+    # a multiple of the resolution, e.g. 100 Hz stamped to 10 ms, does not)
+    steps = dt[dt < 1.5 * period]
+    rounded = (res is not None and res > 0.01 * period and steps.size > 1
+               and float(np.ptp(steps)) >= 0.5 * res)
     note = None
     if rounded and res is not None:
         note = (f"stamps are rounded to {res:g} s, {100 * res / period:.0f} % of the "
@@ -181,8 +198,10 @@ def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
     fs = None
     sensors: dict[str, Any] = {}
     fits: dict[str, list[Any]] = {}
+    dead: dict[str, list[int]] = {}
     for sensor, res in results.items():
         fs = res.fs
+        dead[sensor] = dead_axes(res.dev)
         fit_sensor = sensor if sensor in ("gyro", "accel") else "data"
         axis_fits, ranges = fit_in_range(res, sensor=fit_sensor,
                                          tau_min_s=config.fit_tau_min_s,
@@ -222,13 +241,29 @@ def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
         },
         "sensors": sensors,
     }
-    if "gyro" in fits and "accel" in fits and fs:
+    alive = all(len(dead[s]) < len(fits[s]) for s in ("gyro", "accel") if s in fits)
+    if "gyro" in fits and "accel" in fits and fs and alive:   # no block from a dead sensor
         kal = kalibr_block(fits["gyro"], fits["accel"], fs, rostopic=config.rostopic,
-                           mode=config.kalibr_mode)
+                           mode=config.kalibr_mode, exclude=dead)
         notes = list(kal.pop("notes", []) or [])
         report["kalibr"] = kal
         report["kalibr_notes"] = notes
     duration = (input_meta or {}).get("duration_s")
     if duration is not None and math.isfinite(float(duration)):
         report["input"]["duration_s"] = float(duration)
+    checks = list(report["input"].get("checks") or [])
+    n_bad = int((windows or {}).get("rejected_implausible") or 0)
+    if n_bad:
+        checks.append({"check": "implausible_values", "severity": "warning",
+                       "message": f"{n_bad:,} sample(s) with |gyro| > {GYRO_MAX_RAD_S:g} rad/s "
+                                  f"or |accel| > {ACCEL_MAX_M_S2:g} m/s^2 rejected like NaN "
+                                  "(each ends its static window)"})
+    n_far = int((windows or {}).get("rejected_outliers") or 0)
+    if n_far:
+        checks.append({"check": "implausible_values", "severity": "warning",
+                       "message": f"{n_far:,} row(s) with a value more than "
+                                  f"{SPREAD_FACTOR:g} robust spreads from its column's median "
+                                  "rejected like NaN (each ends its window)"})
+    checks.extend(result_checks(report, rate=config.fs))
+    report["input"]["checks"] = checks
     return report

@@ -494,6 +494,8 @@ def test_report_warns_about_rounded_stamps() -> None:
     st = rep["input"]["stamps"]
     assert st["rounded"] and st["resolution_s"] == pytest.approx(0.01)
     assert rep["sample_rate_hz"] == pytest.approx(9.862, rel=1e-5)
-    assert any("rounded to 0.01 s" in w for w in rep["input"]["warnings"])
+    assert any(c["check"] == "rounded_stamps" and "rounded to 0.01 s" in c["message"]
+               for c in rep["input"]["checks"])
     exact = analyze(ImuSamples(np.arange(n) / 100.0, gyro, accel))
-    assert not exact["input"]["stamps"]["rounded"] and "warnings" not in exact["input"]
+    assert not exact["input"]["stamps"]["rounded"]
+    assert not any(c["check"] == "rounded_stamps" for c in exact["input"].get("checks", []))
