@@ -326,6 +326,13 @@ def test_analyzer_matches_offline_analysis_and_latches(ros, tmp_path: Path) -> N
     for name in ("imu.yaml", "report.json", "allan.csv"):
         assert (tmp_path / name).stat().st_size > 0
 
+    # the report's input checks reach /diagnostics as WARN, as they reach the offline summary
+    node.report["input"]["checks"] = [{"check": "dead_axis", "severity": "warning",
+                                       "message": "gyro z is constant in every window"}]
+    gyro_status = next(st for st in node.diagnostics() if st.name == "allan_analyzer: gyro")
+    assert gyro_status.level == DiagnosticStatus.WARN
+    assert "gyro z is constant" in gyro_status.message
+
     # ~/reset latches empty outputs: a filter joining later never gets the old fit
     reset = late.create_client(Trigger, "allan_analyzer/reset")
     assert reset.wait_for_service(timeout_sec=5.0)

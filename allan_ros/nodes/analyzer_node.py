@@ -374,6 +374,10 @@ class AllanAnalyzerNode(Node):
                                    f"{fit.get('chi2_per_dof')})"))
                 misfits = [m for m in fit_misfits(self.report or {}) if m.startswith(sensor)]
                 warnings[:0] = misfits           # a misfit is the first thing to say
+                # the input checks (a dead axis, rejected implausible values ...), as offline
+                checks = (self.report or {}).get("input", {}).get("checks") or []
+                warnings[len(misfits):len(misfits)] = [
+                    c["message"] for c in checks if c.get("severity") in ("warning", "error")]
             if self.publish_errors:
                 level, msg = ERROR, self._last_error
             elif stale:
