@@ -34,6 +34,7 @@ from allan_ros.checks import (
     dead_axes,
     reject_implausible,
     result_checks,
+    unit_checks,
 )
 from allan_ros.fit_range import fit_in_range
 from allan_ros.noise_outputs import axis_fit_to_dict, discrete_time, kalibr_block
@@ -77,6 +78,9 @@ class AnalysisConfig:
         and no upper limit.
     fit_auto_range : bool
         Leave the filter-shaped short-tau points out automatically (default True).
+    accel_unit_given, gyro_unit_given : bool
+        The user named the unit of the data (``--accel-unit``/``--gyro-unit``): the unit checks
+        (:func:`allan_ros.checks.unit_checks`) do not second-guess it.
     """
 
     taus: Any = 10
@@ -90,6 +94,8 @@ class AnalysisConfig:
     fit_tau_min_s: float | None = None
     fit_tau_max_s: float | None = None
     fit_auto_range: bool = True
+    accel_unit_given: bool = False
+    gyro_unit_given: bool = False
 
 
 #: The nominal sample rate [Hz] of a record's stamps (:func:`allan_ros.segments.estimate_fs`,
@@ -126,9 +132,13 @@ def allan_results(samples: ImuSamples, config: AnalysisConfig,
             progress(f"Allan sums: {sensor}")
         rate = getattr(samples, sensor)
         results[sensor] = pooled_oavar(rate, fs, m, segments).result(fs, m, config.confidence)
+    acc_sum = np.zeros(3)
+    for a, b in segments:
+        acc_sum += samples.accel[a:b].sum(axis=0)
     windows = {
         "count": int(lengths.size),
         "samples_used": n_used,
+        "accel_mean": (acc_sum / n_used).tolist(),
         "static_time_s": n_used / fs,
         "longest_s": int(lengths.max()) / fs,
         "samples_total": len(samples),
@@ -265,5 +275,14 @@ def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
                                   f"{SPREAD_FACTOR:g} robust spreads from its column's median "
                                   "rejected like NaN (each ends its window)"})
     checks.extend(result_checks(report, rate=config.fs))
+    accel_mean = (windows or {}).get("accel_mean")
+    gyro_axes = (report["sensors"].get("gyro") or {}).get("axes") or {}
+    white = [ax["terms"]["white_noise"]["value"] for ax in gyro_axes.values()] or None
+    if accel_mean is not None or white is not None:
+        block, found = unit_checks(accel_mean if "accel" in results else None, white,
+                                   accel_unit_given=config.accel_unit_given,
+                                   gyro_unit_given=config.gyro_unit_given)
+        report["input"]["unit_checks"] = block
+        checks.extend(found)
     report["input"]["checks"] = checks
     return report

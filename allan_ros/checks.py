@@ -331,6 +331,64 @@ def dead_axes(dev: np.ndarray) -> list[int]:
     return [int(i) for i in np.flatnonzero(dead)]
 
 
+#: Standard gravity [m/s^2]: what an accelerometer at rest reads, whatever its orientation.
+G0 = 9.80665
+#: A white gyro noise density [rad/s/sqrt(Hz)] above any MEMS gyro's (the noisiest consumer
+#: parts are near 1e-3; deg/s data read as rad/s come out 57x too large).
+GYRO_WHITE_MAX = 0.01
+
+
+def unit_checks(accel_mean: Sequence[float] | None, gyro_white: Sequence[float | None] | None,
+                *, accel_unit_given: bool = False, gyro_unit_given: bool = False
+                ) -> tuple[dict[str, Any], list[dict[str, str]]]:
+    """Do the numbers look like SI units? ``accel_mean`` the mean specific force over the static
+    windows [input units], ``gyro_white`` the fitted white noise per gyro axis.
+
+    At rest an accelerometer reads |a| = g = 9.81 m/s^2: a mean near 1 is g, near 1000 mg — an
+    error (exit 2 in the CLI) naming ``--accel-unit``, unless a unit was given; anything else
+    far from 9.81 is a warning. A gyro white noise above :data:`GYRO_WHITE_MAX` is a warning
+    naming ``--gyro-unit deg/s``. Returns the ``input.unit_checks`` block and the checks.
+    """
+    out: list[dict[str, str]] = []
+    block: dict[str, Any] = {"accel_unit_given": bool(accel_unit_given),
+                             "gyro_unit_given": bool(gyro_unit_given)}
+    if accel_mean is not None:
+        norm = float(np.linalg.norm(np.asarray(accel_mean, dtype=np.float64)))
+        block["accel_norm_at_rest"] = norm if math.isfinite(norm) else None
+        verdict = "m/s^2"
+        if math.isfinite(norm):
+            if 0.5 <= norm <= 2.0:
+                verdict = "g"
+            elif 500.0 <= norm <= 2000.0:
+                verdict = "mg"
+            elif not 0.5 * G0 <= norm <= 1.5 * G0:
+                verdict = "unknown"
+        block["accel_looks_like"] = verdict
+        if verdict in ("g", "mg") and not accel_unit_given:
+            out.append(_check(
+                "accel_unit", "error",
+                f"the accelerometer reads |a| = {norm:.4g} at rest, where m/s^2 data read 9.81: "
+                f"the data look like {verdict}; pass --accel-unit {verdict} (or --accel-unit "
+                "m/s^2 to analyse them as they are)"))
+        elif verdict == "unknown" and not accel_unit_given:
+            out.append(_check(
+                "accel_unit", "warning",
+                f"the accelerometer reads |a| = {norm:.4g} at rest, not 9.81 m/s^2: a scale or "
+                "unit problem? (--accel-unit)"))
+    if gyro_white is not None:
+        vals = [float(v) for v in gyro_white if v is not None and math.isfinite(float(v))]
+        worst = max(vals) if vals else None
+        block["gyro_white_max"] = worst
+        block["gyro_looks_like"] = ("deg/s?" if worst is not None and worst > GYRO_WHITE_MAX
+                                    else "rad/s")
+        if worst is not None and worst > GYRO_WHITE_MAX and not gyro_unit_given:
+            out.append(_check(
+                "gyro_unit", "warning",
+                f"gyro white noise {worst:.3g} rad/s/sqrt(Hz) is above any MEMS gyro's "
+                f"({GYRO_WHITE_MAX:g}): are the data in deg/s? pass --gyro-unit deg/s"))
+    return block, out
+
+
 def result_checks(report: Mapping[str, Any], *, rate: float | None = None
                   ) -> list[dict[str, str]]:
     """Checks on a finished report: dead axes, static time longer than the record.

@@ -116,8 +116,8 @@ class Options:
     time_base: str = "header"
     rate: float | None = None
     columns: str | None = None
-    gyro_unit: str = "rad/s"
-    accel_unit: str = "m/s^2"
+    gyro_unit: str | None = None              # None: rad/s, checked
+    accel_unit: str | None = None             # None: m/s^2, checked
     time_unit: str | None = None
     delimiter: str | None = None
     taus: Any = 10
@@ -184,10 +184,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="file columns in order, e.g. t,gx,gy,gz,ax,ay,az ('_' skips a column; "
                         "other names are generic data columns, e.g. y); default: from the "
                         "header or the column count")
-    c.add_argument("--gyro-unit", choices=("rad/s", "deg/s"), default="rad/s",
-                   help="unit of the gyro columns (default rad/s)")
-    c.add_argument("--accel-unit", choices=("m/s^2", "g"), default="m/s^2",
-                   help="unit of the accel columns (default m/s^2)")
+    c.add_argument("--gyro-unit", choices=("rad/s", "deg/s"),
+                   help="unit of the gyro data (default rad/s, checked: a white noise no MEMS "
+                   "gyro has warns); a bag's values are converted too")
+    c.add_argument("--accel-unit", choices=("m/s^2", "g", "mg"),
+                   help="unit of the accel data (default m/s^2, checked: |a| of 1 or 1000 at "
+                   "rest stops with exit 2); a bag's values are converted too")
     c.add_argument("--time-unit", choices=("s", "ms", "us", "ns"),
                    help="unit of the time column (default s; ns for a %%time header)")
     c.add_argument("--delimiter", type=delimiter_arg, metavar="CHAR",
@@ -294,6 +296,8 @@ def analysis_config(opts: Options, rostopic: str | None = None) -> Any:
                           detector=DetectorConfig(**det), max_gap_factor=opts.max_gap_factor,
                           confidence=opts.confidence, kalibr_mode=opts.kalibr_mode,
                           fs=opts.rate, fit_tau_min_s=opts.fit_tau_min,
+                          accel_unit_given=opts.accel_unit is not None,
+                          gyro_unit_given=opts.gyro_unit is not None,
                           fit_tau_max_s=opts.fit_tau_max, fit_auto_range=opts.fit_auto_range,
                           **kw)
 
@@ -642,7 +646,8 @@ def _read(path: Path, opts: Options, progress: Any | None
     kind = _sniff(path)
     if kind == "csv":
         data = read_csv(path, columns=opts.columns, delimiter=opts.delimiter, rate_hz=opts.rate,
-                        gyro_unit=opts.gyro_unit, accel_unit=opts.accel_unit,
+                        gyro_unit=opts.gyro_unit or "rad/s",
+                        accel_unit=opts.accel_unit or "m/s^2",
                         time_unit=opts.time_unit)
         if not data.has_imu:
             if any(n in data.names for n in ("gx", "gy", "gz", "ax", "ay", "az")):
@@ -674,7 +679,21 @@ def _read(path: Path, opts: Options, progress: Any | None
         if len(s) == 0:
             errors.append((t, f"{path}: topic {t!r} has no readable messages"))
             del got[t]
+    scale_g, scale_a = _unit_scales(opts)
+    if scale_g != 1.0 or scale_a != 1.0:     # a bag recorded in other units than REP-103's
+        from allan_ros.samples import ImuSamples
+
+        got = {t: (ImuSamples(s.t, s.gyro * scale_g, s.accel * scale_a, s.frame_id),
+                   {**m, "units_converted": {"gyro": opts.gyro_unit, "accel": opts.accel_unit}})
+               for t, (s, m) in got.items()}
     return got, None, errors
+
+
+def _unit_scales(opts: Options) -> tuple[float, float]:
+    """Factors to rad/s and m/s^2 of ``--gyro-unit`` / ``--accel-unit``."""
+    g = {None: 1.0, "rad/s": 1.0, "deg/s": math.pi / 180.0}[opts.gyro_unit]
+    a = {None: 1.0, "m/s^2": 1.0, "g": 9.80665, "mg": 9.80665e-3}[opts.accel_unit]
+    return g, a
 
 
 @quiet

@@ -302,13 +302,23 @@ def test_csv_columns_and_units(tmp_path: Path, capsys: pytest.CaptureFixture[str
     for key in ("gyroscope_noise_density", "accelerometer_noise_density"):
         assert rb["kalibr"][key] == pytest.approx(ra["kalibr"][key], rel=1e-6)
     assert ra["kalibr"]["gyroscope_noise_density"] == pytest.approx(GYRO_N, rel=0.06)
-    # without the unit flags the deg/s file reads 57x too noisy: the flags matter
-    code, _o, _e = run(capsys, other, "--out", tmp_path / "c", "--columns", cols, "--no-plot",
-                       "--no-static-detection", "-q")
-    assert code == 0
+    # without the unit flags: accel in g (|a| = 1 at rest) stops with exit 2 naming the flag
+    # (before: "ok" with every accel value 9.8x too small)
+    code, _o, err = run(capsys, other, "--out", tmp_path / "c", "--columns", cols, "--no-plot",
+                        "-q")
+    assert code == 2 and "--accel-unit g" in err and len(err.strip().splitlines()) == 1, err
+    # with the accel unit given, the deg/s gyro reads 57x too noisy: a warning names the flag,
+    # and the self-calibrating detector still finds the static windows (before: "never static")
+    code, _o, err = run(capsys, other, "--out", tmp_path / "c", "--columns", cols, "--no-plot",
+                        "--accel-unit", "g")
+    assert code == 0 and "--gyro-unit deg/s" in err, err
     rc = json.loads((tmp_path / "c" / "report.json").read_text())
     assert rc["kalibr"]["gyroscope_noise_density"] == pytest.approx(
         ra["kalibr"]["gyroscope_noise_density"] * 180.0 / math.pi, rel=0.05)
+    uc = rc["input"]["unit_checks"]
+    assert uc["gyro_looks_like"] == "deg/s?" and uc["accel_unit_given"]
+    assert ra["input"]["unit_checks"]["accel_looks_like"] == "m/s^2"
+    assert ra["input"]["unit_checks"]["accel_norm_at_rest"] == pytest.approx(G, rel=0.05)
 
 
 def test_csv_nan_rows_masked_and_reported(tmp_path: Path,
@@ -500,3 +510,22 @@ def test_taus_all_every_m_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert m.size > 20_000
     n = rep["sensors"]["gyro"]["axes"]["x"]["terms"]["white_noise"]
     assert n["value"] == pytest.approx(GYRO_N, rel=0.05)
+
+
+def test_a_bag_in_mg_stops_and_converts_with_the_unit_flag(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """An Imu bag whose accelerometer was recorded in mg (|a| = 1000 at rest): exit 2 naming
+    --accel-unit mg; with the flag, the values are converted and the accel noise is SI."""
+    s = make_samples(300.0, seed=33)
+    path = tmp_path / "mg.mcap"
+    writers.write_mcap(path, {"/imu": ImuSamples(s.t, s.gyro, s.accel / (1e-3 * G),
+                                                 s.frame_id)})
+    code, _o, err = run(capsys, path, "--out", tmp_path / "a", "--no-plot", "-q")
+    assert code == 2 and "--accel-unit mg" in err, err
+    code, _o, err = run(capsys, path, "--out", tmp_path / "b", "--no-plot", "-q",
+                        "--accel-unit", "mg")
+    assert code == 0, err
+    rep = json.loads((tmp_path / "b" / "report.json").read_text())
+    ref = analyze(s)
+    assert rep["kalibr"]["accelerometer_noise_density"] == pytest.approx(
+        ref["kalibr"]["accelerometer_noise_density"], rel=1e-6)

@@ -12,8 +12,9 @@ generic (``c0, c1, ...``) without time column.
 
 Units
 -----
-``gyro_unit`` 'rad/s' or 'deg/s'; ``accel_unit`` 'm/s^2' or 'g' (9.80665 m/s^2); ``time_unit``
-'s', 'ms', 'us' or 'ns' (a ``%time`` header, as written by ``rostopic echo -p``, means ns).
+``gyro_unit`` 'rad/s' or 'deg/s'; ``accel_unit`` 'm/s^2', 'g' (9.80665 m/s^2) or 'mg';
+``time_unit`` 's', 'ms', 'us' or 'ns' (a ``%time`` header, as written by ``rostopic echo -p``,
+means ns).
 Integer nanosecond time columns are parsed as int64 so that epoch stamps keep their resolution.
 
 Missing values
@@ -42,7 +43,7 @@ G0 = 9.80665
 
 IMU_COLUMNS = ("gx", "gy", "gz", "ax", "ay", "az")
 _GYRO_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0, "dps": np.pi / 180.0}
-_ACCEL_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "g": G0}
+_ACCEL_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "g": G0, "mg": 1e-3 * G0}
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 _SKIP = ("_", "-", "")
 _MISSING = ("", "nan", "na", "n/a", "null", "none", "-nan", "+nan")
@@ -281,7 +282,7 @@ def read_csv(
         Sample rate [Hz]; required when there is no time column.
     gyro_unit : {'rad/s', 'deg/s'}
         Unit of the gyro columns in the file (converted to rad/s).
-    accel_unit : {'m/s^2', 'g'}
+    accel_unit : {'m/s^2', 'g', 'mg'}
         Unit of the accel columns in the file (converted to m/s^2).
     time_unit : {'s', 'ms', 'us', 'ns'}, optional
         Unit of the time column; default 's' (``'ns'`` for a ``%time`` header).
