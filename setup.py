@@ -41,6 +41,9 @@ setup(
         ],
         "plot": ["matplotlib>=3.6"],
         "i2c": ["smbus2>=0.4"],
+        # allan_offline --scheduler: a Dask cluster (the PyData engine for many independent
+        # tasks over files on shared storage; pure Python)
+        "fleet": ["dask>=2024.1", "distributed>=2024.1"],
         "test": [
             "pytest>=7",
             "hypothesis>=6",
@@ -49,6 +52,8 @@ setup(
             "mypy>=1.5",
             "colcon-common-extensions",
             "matplotlib>=3.6",
+            "dask>=2024.1",            # the real LocalCluster tests of --scheduler
+            "distributed>=2024.1",
         ],
     },
     zip_safe=True,

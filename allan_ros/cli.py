@@ -48,8 +48,17 @@ SUMMARY_FIELDS = (
     "input", "topic", "samples", "rate_hz", "static_s",
     "gyro_N [rad/s/sqrt(Hz)]", "gyro_B [rad/s]", "gyro_K [rad/s^2/sqrt(Hz)]",
     "accel_N [m/s^2/sqrt(Hz)]", "accel_K [m/s^3/sqrt(Hz)]", "status",
+    "start_time", "gyro_N_lo68 [rad/s/sqrt(Hz)]", "gyro_N_hi68 [rad/s/sqrt(Hz)]",
+    "gyro_B_lo68 [rad/s]", "gyro_B_hi68 [rad/s]",
+    "accel_N_lo68 [m/s^2/sqrt(Hz)]", "accel_N_hi68 [m/s^2/sqrt(Hz)]",
 )
-"""Columns of ``summary.csv`` (N white noise, B bias instability, K random walk, SI units)."""
+"""Columns of ``summary.csv`` (N white noise, B bias instability, K random walk, SI units).
+
+After ``status`` (columns are only ever appended): ``start_time``, the earliest stamp of the
+record in ISO 8601 UTC, and the 68.3 % interval of the N and B columns (the axis that gives the
+value in ``--kalibr-mode max``; the axes' bounds combined as independent in ``mean``; empty where
+the value is only an upper bound). ``allan_fleet`` reads them.
+"""
 _SHORT = ("input", "topic", "samples", "rate_hz", "static_s", "gyro_N", "gyro_B", "gyro_K",
           "accel_N", "accel_K", "status")
 
@@ -72,6 +81,7 @@ examples:
   allan_offline rosbag2_2024_06_01/ --out imu_noise
   allan_offline robot.mcap --topic /imu/data_raw --json > report.json
   allan_offline fleet_bags/ --topic '*' --jobs 4
+  allan_offline /shared/fleet_bags/ --topic '*' --scheduler tcp://head:8786 --out /shared/out
   allan_offline log.csv --columns t,gx,gy,gz,ax,ay,az --gyro-unit deg/s --accel-unit g
   allan_offline clock.csv --columns y --rate 1
 """
@@ -161,6 +171,15 @@ def _jobs(text: str) -> int:
     return v
 
 
+def _scheduler(text: str) -> Any:
+    from allan_ros.fleet import parse_scheduler
+
+    try:
+        return parse_scheduler(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``allan_offline``."""
     p = _Parser(
@@ -227,6 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--no-plot", action="store_true", help="do not write allan.png")
     o.add_argument("-j", "--jobs", type=_jobs, metavar="N",
                    help="worker processes for several inputs (default min(cpus, inputs))")
+    o.add_argument("--scheduler", type=_scheduler, metavar="ADDRESS",
+                   help="one task per input and IMU topic on a Dask cluster: the address of a "
+                        "running 'dask scheduler' (tcp://host:8786) or local[:N] (N local "
+                        "worker processes); needs pip install 'allan_ros[fleet]'; inputs and "
+                        "--out on storage every worker sees (README: Fleet)")
     o.add_argument("-q", "--quiet", action="store_true",
                    help="no progress bar and no notes on stderr (errors are still printed)")
     o.add_argument("--progress", action="store_true",
@@ -240,6 +264,9 @@ def options_from_args(args: argparse.Namespace) -> Options:
         raise UsageError(f"--confidence must be in (0, 1), got {args.confidence}")
     if not (args.max_gap_factor > 1.0):
         raise UsageError(f"--max-gap-factor must be > 1, got {args.max_gap_factor}")
+    if getattr(args, "scheduler", None) is not None and args.jobs:
+        raise UsageError("--jobs and --scheduler exclude each other (the cluster's workers "
+                         "do the work)")
     topics: tuple[str, ...] | None = None
     if args.all_topics or (args.topic and "*" in args.topic):
         topics = ("*",)
@@ -355,13 +382,18 @@ def input_names(paths: Sequence[Path]) -> list[str]:
 
 @dataclass
 class Outcome:
-    """What a worker hands back: summary rows, exit code, messages for stderr, reports."""
+    """What a worker hands back: summary rows, exit code, messages for stderr, reports.
+
+    ``parts``: how many analyses (one per IMU topic) the input holds; see
+    :func:`process_input`'s ``part``.
+    """
 
     rows: list[dict[str, Any]] = field(default_factory=list)
     code: int = EXIT_OK
     messages: list[str] = field(default_factory=list)
     reports: list[dict[str, Any]] = field(default_factory=list)
     missing_plot: bool = False
+    parts: int = 1
 
     def fail(self, code: int, display: str, topic: str, message: str) -> None:
         self.code = max(self.code, code)
@@ -388,22 +420,35 @@ def _agg(values: Sequence[float | None], mode: str) -> float | None:
 
 def summary_row(report: Mapping[str, Any], display: str, topic: str) -> dict[str, Any]:
     """One summary row from a report: white noise N and random walk K as in ``imu.yaml``,
-    bias instability B over the axes by the Kalibr mode (identifiable values only)."""
+    bias instability B over the axes by the Kalibr mode (identifiable values only), the
+    intervals of N and B and the record's start time (see :data:`SUMMARY_FIELDS`)."""
+    from allan_ros.report import axes_interval68, fit_misfits, start_time_iso
+
     win = report.get("analysis", {}).get("windows", {})
     mode = report.get("analysis", {}).get("kalibr_mode", "max")
     kal = report.get("kalibr") or {}
     row = _row(display, topic, samples=report.get("input", {}).get("message_count", ""),
-               rate_hz=report.get("sample_rate_hz"), static_s=win.get("static_time_s"))
-    gyro = report.get("sensors", {}).get("gyro")
+               rate_hz=report.get("sample_rate_hz"), static_s=win.get("static_time_s"),
+               start_time=start_time_iso(report))
+    sensors = report.get("sensors", {})
+    gyro = sensors.get("gyro")
     if gyro:
         bs = [ax["terms"]["bias_instability"] for ax in gyro["axes"].values()]
-        row["gyro_B [rad/s]"] = _agg([b["value"] for b in bs if b.get("identifiable")], mode)
+        ident = [b for b in bs if b.get("identifiable")]
+        row["gyro_B [rad/s]"] = _agg([b["value"] for b in ident], mode)
+        row["gyro_B_lo68 [rad/s]"], row["gyro_B_hi68 [rad/s]"] = axes_interval68(
+            ident, row["gyro_B [rad/s]"], mode)
     row["gyro_N [rad/s/sqrt(Hz)]"] = kal.get("gyroscope_noise_density")
     row["gyro_K [rad/s^2/sqrt(Hz)]"] = kal.get("gyroscope_random_walk")
     row["accel_N [m/s^2/sqrt(Hz)]"] = kal.get("accelerometer_noise_density")
     row["accel_K [m/s^3/sqrt(Hz)]"] = kal.get("accelerometer_random_walk")
-    from allan_ros.report import fit_misfits
-
+    for sensor, unit in (("gyro", "rad/s/sqrt(Hz)"), ("accel", "m/s^2/sqrt(Hz)")):
+        block = sensors.get(sensor)
+        if block:
+            wn = [ax.get("terms", {}).get("white_noise") or {}
+                  for ax in block.get("axes", {}).values()]
+            lo, hi = axes_interval68(wn, row[f"{sensor}_N [{unit}]"], mode)
+            row[f"{sensor}_N_lo68 [{unit}]"], row[f"{sensor}_N_hi68 [{unit}]"] = lo, hi
     lost = report.get("input", {}).get("lost") or []
     misfit = fit_misfits(report)
     status = [f"partial: {len(lost)} lost-data note(s)"] if lost else []
@@ -621,7 +666,7 @@ def _read(path: Path, opts: Options, progress: Any | None
 
 def process_input(path: str | os.PathLike[str], out_dir: str | os.PathLike[str],
                   opts: Options, display: str | None = None, *,
-                  interactive: bool = False) -> Outcome:
+                  interactive: bool = False, part: int | None = None) -> Outcome:
     """Read, analyse and write one input (the worker of a batch; picklable arguments).
 
     Parameters
@@ -635,6 +680,12 @@ def process_input(path: str | os.PathLike[str], out_dir: str | os.PathLike[str],
         Name of the input in messages and the summary (default: the path).
     interactive : bool
         Draw the progress bar (main process only).
+    part : int, optional
+        Analyse only the ``part``-th of the input's analyses (one per IMU topic, in the order
+        and with the file names of the whole run); part 0 also reports the read errors. The
+        outcome's ``parts`` says how many there are, so that the outcomes of parts
+        ``0 .. parts-1`` concatenated equal the whole run's (a distributed batch runs one task
+        per part: :mod:`allan_ros.fleet`). None (default): all of them.
 
     Returns
     -------
@@ -660,7 +711,7 @@ def process_input(path: str | os.PathLike[str], out_dir: str | os.PathLike[str],
         return res
     if progress is not None:
         progress.update(progress.total)
-    for t, msg in errors:
+    for t, msg in errors if part in (None, 0) else ():
         res.fail(EXIT_USAGE, display, t, msg)
 
     def phase_for(topic: str) -> Callable[[str], None]:
@@ -678,7 +729,8 @@ def process_input(path: str | os.PathLike[str], out_dir: str | os.PathLike[str],
     prefixes: list[str] = []
     multi = len(per_topic) > 1 or (opts.topics is not None and len(opts.topics) > 1) \
         or opts.topics == ("*",)
-    for topic, run in jobs:
+    res.parts = len(jobs)
+    for index, (topic, run) in enumerate(jobs):
         prefix = ""
         if multi and generic is None:
             base = safe_name(topic)
@@ -686,6 +738,8 @@ def process_input(path: str | os.PathLike[str], out_dir: str | os.PathLike[str],
             while prefix in prefixes:
                 prefix, k = f"{base}_{k}", k + 1
             prefixes.append(prefix)
+        if part is not None and index != part:
+            continue
         shown_topic = "" if topic == "csv" else topic
         try:
             report = run()
@@ -774,7 +828,8 @@ def summary_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 
 def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
     """The summary as an aligned text table (N, B, K in SI units as in summary.csv)."""
-    cells = [list(_SHORT)] + [[_cell(r.get(k)) for k in SUMMARY_FIELDS] for r in rows]
+    shown = SUMMARY_FIELDS[:len(_SHORT)]
+    cells = [list(_SHORT)] + [[_cell(r.get(k)) for k in shown] for r in rows]
     widths = [max(len(c[i]) for c in cells) for i in range(len(_SHORT) - 1)]
     lines = []
     for c in cells:
@@ -817,7 +872,17 @@ def main(argv: list[str] | None = None) -> int:
     names = input_names(paths) if batch else [""]
     displays = [str(p) for p in paths]
     outcomes: list[Outcome] = []
-    if not batch:
+    if args.scheduler is not None:  # a Dask cluster: allan_ros.fleet
+        from allan_ros.fleet import FleetError, run_batch
+
+        try:
+            dirs = [safe_join(out_root, n) for n in names] if batch else [out_root]
+            outcomes = run_batch(paths, dirs, displays, opts, args.scheduler,
+                                 flush=lambda o: _flush(o, opts))
+        except (FleetError, ValueError) as exc:
+            _err(f"{PROG}: error: {_one_line(exc)}")
+            return EXIT_USAGE
+    elif not batch:
         outcomes.append(process_input(paths[0], out_root, opts, displays[0], interactive=True))
     else:
         jobs = args.jobs or max(1, min(os.cpu_count() or 1, len(paths)))
@@ -843,7 +908,7 @@ def main(argv: list[str] | None = None) -> int:
                                                        f"{_one_line(exc)}")
                         outcomes.append(o)
                     _flush(outcomes[-1], opts)
-    if not batch:
+    if not batch and outcomes:
         _flush(outcomes[0], opts)
     rows = [r for o in outcomes for r in o.rows]
     code = max((o.code for o in outcomes), default=EXIT_OK)

@@ -37,13 +37,14 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import datetime as dt
 import io
 import json
 import math
 import os
 import re
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -138,6 +139,46 @@ def fit_misfits(report: Mapping[str, Any]) -> list[str]:
                        f"p {_num(p, '.1g')}), intervals widened about "
                        f"x{_num(scale ** 0.5, '.1f')}")
     return out
+
+
+def axes_interval68(terms: Sequence[Mapping[str, Any]], value: Any, mode: str
+                ) -> tuple[float | None, float | None]:
+    """The 68.3 % interval of a summary value aggregated over the axes' ``terms``.
+
+    ``max``: the bounds of the (identified) axis whose value it is. ``mean``: the mean of the
+    axes' bounds' distances, combined as independent (root sum of squares / n). (None, None)
+    when the value is not an aggregate of identified axes (e.g. a 95 % upper bound).
+    """
+    if value is None or not terms or not all(t.get("identifiable") for t in terms):
+        return None, None
+    try:
+        vals = [float(t["value"]) for t in terms]
+        lo = [float(t["lo68"]) for t in terms]
+        hi = [float(t["hi68"]) for t in terms]
+    except (KeyError, TypeError, ValueError):
+        return None, None
+    v = float(value)
+    if mode == "max":
+        k = int(np.argmax(vals))
+        return (lo[k], hi[k]) if vals[k] == v else (None, None)
+    n = len(vals)
+    if not math.isclose(float(np.mean(vals)), v, rel_tol=1e-12):
+        return None, None
+    down = math.sqrt(sum((a - b) ** 2 for a, b in zip(vals, lo))) / n
+    up = math.sqrt(sum((b - a) ** 2 for a, b in zip(vals, hi))) / n
+    return v - down, v + up
+
+
+def start_time_iso(report: Mapping[str, Any]) -> str:
+    """The earliest stamp of the record as ISO 8601 UTC ('' when unknown)."""
+    t = (report.get("input", {}).get("timing") or {}).get("start_s")
+    if t is None or not math.isfinite(float(t)):
+        return ""
+    try:
+        when = dt.datetime.fromtimestamp(float(t), tz=dt.timezone.utc)
+    except (OverflowError, OSError, ValueError):
+        return ""
+    return when.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def _num(v: Any, spec: str) -> str:

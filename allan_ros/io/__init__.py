@@ -170,7 +170,8 @@ def timing_report(
     dict
         JSON-able (plain floats/ints/None): ``n``, ``duration_s`` (last - first finite time),
         ``rate_hz`` (1 / median of the positive intervals), ``dt_median_s``, ``dt_min_s``,
-        ``dt_max_s``, ``rate_hz_mean`` (1 / mean of the regular intervals
+        ``dt_max_s``, ``start_s`` (the earliest finite time [s]: POSIX time for ROS stamps),
+        ``rate_hz_mean`` (1 / mean of the regular intervals
         ``0 < dt <= gap_factor * median``: the better rate figure when the stamps are quantised,
         as float64 seconds near today's epoch are, to about 0.24 microseconds), ``jitter_s``
         (standard deviation of the regular intervals; that quantisation puts a floor of about
@@ -190,6 +191,7 @@ def timing_report(
     rep: dict[str, Any] = {
         "n": int(t.size),
         "duration_s": None,
+        "start_s": None,
         "rate_hz": None,
         "rate_hz_mean": None,
         "dt_median_s": None,
@@ -205,6 +207,7 @@ def timing_report(
     }
     if tf.size >= 1:
         rep["duration_s"] = float(tf[-1] - tf[0]) if tf.size > 1 else 0.0
+        rep["start_s"] = float(tf.min())
     if tf.size < 2:
         return rep
     index = np.flatnonzero(finite)
