@@ -68,6 +68,7 @@ setup(
             "allan_analyzer = allan_ros.nodes.analyzer_node:main",
             "allan_offline = allan_ros.cli:main",
             "allan_demo = allan_ros.nodes.demo:main",
+            "allan_fleet = allan_ros.fleet_cli:main",
         ],
     },
 )

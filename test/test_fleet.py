@@ -1,10 +1,11 @@
-"""``allan_offline --scheduler`` on a real ``distributed.LocalCluster`` of worker processes.
+"""``allan_offline --scheduler`` on a real ``distributed.LocalCluster`` of worker processes, and
+``allan_fleet`` on its summary.
 
 A generated fleet (test/fleet_helpers.py: 5 robots x 4 days of 30 s records written with the
 project's bag writers, one robot with two IMU topics, one writing rosbag2 directories, one
 degrading, one broken file) goes through the Dask path and the ``--jobs`` path: every output
-file and summary.csv must be identical. A worker process is SIGKILLed while it runs a task:
-no input may be lost.
+file and summary.csv must be identical. The trend must flag the degrading IMU and no healthy
+one. A worker process is SIGKILLed while it runs a task: no input may be lost.
 """
 
 from __future__ import annotations
@@ -111,6 +112,29 @@ def test_dask_batch_equals_jobs(fleet: Fleet, dask_run: tuple[int, str, Path], t
     two = [r for r in rows if "robot_2" in r["input"]]
     assert sorted({r["topic"] for r in two}) == ["/imu0/data", "/imu1/data"]
     assert all(r["start_time"].startswith("2026-03-0") for r in rows if r["status"] == "ok")
+
+
+def test_trend_flags_the_degrading_imu_only(fleet: Fleet, dask_run: tuple[int, str, Path],
+                                            tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    from allan_ros.fleet_cli import main as fleet_main
+
+    _code, _o, out = dask_run
+    code = fleet_main([str(out / "summary.csv"), "--out", str(tmp_path / "trend")])
+    stdout, err = capsys.readouterr()
+    assert code == 1, stdout + err  # 1: an IMU is flagged
+    assert "1 row(s) without values" in err  # the broken input
+    rows = list(csv.DictReader((tmp_path / "trend" / "trend.csv").open()))
+    imus = {(r["device"], r["topic"]) for r in rows}
+    assert imus == set(fleet.imus)  # grouped by robot (path) and topic; rosbag2 dirs too
+    latest = [r for r in rows if r["latest"] == "yes"]
+    assert {r["date"] for r in latest} == {"2026-03-04"}
+    flagged = {(r["device"], r["topic"], r["term"]) for r in latest if r["flag"] == "outside"}
+    assert flagged == {(*fleet.degrading, "gyro_N")}, flagged
+    tested = [r for r in latest if r["flag"]]
+    assert len(tested) >= 2 * len(fleet.imus)  # N of both sensors for every IMU
+    assert (tmp_path / "trend" / "trend.png").stat().st_size > 10_000
+    assert "robot_3 /imu/data (gyro_N up" in stdout
 
 
 def test_killed_worker_loses_no_input(tmp_path: Path,

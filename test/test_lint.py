@@ -70,7 +70,8 @@ CORE = ["allan_ros/allan.py", "allan_ros/fast.py", "allan_ros/noise_model.py",
         "allan_ros/noise_ident.py", "allan_ros/edf.py", "allan_ros/synth.py",
         "allan_ros/analysis.py", "allan_ros/report.py", "allan_ros/plot.py",
         "allan_ros/samples.py", "allan_ros/io", "allan_ros/lsm9ds1", "allan_ros/cli.py",
-        "allan_ros/progress.py", "allan_ros/noise_outputs.py", "tools/calibrate_noise_ident.py"]
+        "allan_ros/progress.py", "allan_ros/noise_outputs.py", "tools/calibrate_noise_ident.py",
+        "allan_ros/fleet.py", "allan_ros/trend.py", "allan_ros/fleet_cli.py"]
 
 
 def test_mypy_core() -> None:

@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-EXECUTABLES = ["lsm9ds1_driver", "allan_analyzer", "allan_offline", "allan_demo"]
+EXECUTABLES = ["lsm9ds1_driver", "allan_analyzer", "allan_offline", "allan_demo",
+               "allan_fleet"]
 
 
 def _entry_points() -> dict[str, str]:
