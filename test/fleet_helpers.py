@@ -75,7 +75,8 @@ def write_fleet(root: Path, *, robots: int = 5, days: int = 4, duration_s: float
             fleet.degrading = (f"robot_{r}", topics[0])
         for day in range(days):
             date = DAY0 + dt.timedelta(days=day)
-            start = dt.datetime(date.year, date.month, date.day, 8, 3 * r, tzinfo=dt.timezone.utc)
+            start = dt.datetime(date.year, date.month, date.day, 8,
+                                tzinfo=dt.timezone.utc) + dt.timedelta(minutes=3 * r)
             t0 = int(start.timestamp())
             gn = GYRO_N * (growth[day] if r == degrade else 1.0)
             recs = {t: fleet_samples(duration_s, seed + 100 * r + 10 * day + k, t0, gyro_n=gn)
