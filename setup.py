@@ -42,6 +42,9 @@ setup(
         ],
         "plot": ["matplotlib>=3.6"],
         "i2c": ["smbus2>=0.4"],
+        # allan_offline --scheduler: a Dask cluster (the PyData engine for many independent
+        # tasks over files on shared storage; pure Python)
+        "fleet": ["dask>=2024.1", "distributed>=2024.1"],
         "test": [
             "pytest>=7",
             "hypothesis>=6",
@@ -50,6 +53,8 @@ setup(
             "mypy>=1.5",
             "colcon-common-extensions",
             "matplotlib>=3.6",
+            "dask>=2024.1",            # the real LocalCluster tests of --scheduler
+            "distributed>=2024.1",
         ],
     },
     zip_safe=True,
@@ -64,6 +69,7 @@ setup(
             "allan_analyzer = allan_ros.nodes.analyzer_node:main",
             "allan_offline = allan_ros.cli:main",
             "allan_demo = allan_ros.nodes.demo:main",
+            "allan_fleet = allan_ros.fleet_cli:main",
         ],
     },
 )
