@@ -344,15 +344,58 @@ def _unlisted(acc: list[Path], exc: OSError) -> None:
     acc.append(Path(exc.filename))
 
 
+#: First header cells of the CSV files this package writes (allan.csv, summary.csv, trend.csv):
+#: found in a folder, they are outputs of an earlier run, not recordings.
+_OWN_CSV_HEADERS = (("sensor", "axis", "unit", "tau_s"), ("input", "topic", "samples"),
+                    ("device", "topic", "term", "unit", "date"))
+
+
+def csv_skip_reason(path: Path) -> str | None:
+    """Why a CSV found in a folder is not a recording (None: it may be one). Sniffed from its
+    first lines: one of this tool's own outputs (``allan.csv``, ``summary.csv``,
+    ``trend.csv``, also with a topic prefix), or a table whose first data line is not numbers
+    (a recording's rows are: time and values)."""
+    try:
+        with open(path, "rb") as fh:
+            head_bytes = fh.read(65536)
+    except OSError:
+        return None                       # unreadable: its worker reports the error row
+    lines = [t for t in (ln.strip() for ln in head_bytes.decode("utf-8", "replace")
+                         .splitlines()[:200]) if t and not t.startswith(("#", "%#"))][:2]
+    if not lines:
+        return None
+    sep = "\t" if "\t" in lines[0] else ";" if lines[0].count(";") > lines[0].count(",") else ","
+    head = tuple(c.strip().strip('"').lower() for c in lines[0].split(sep))
+    for own in _OWN_CSV_HEADERS:
+        if head[:len(own)] == own:
+            return "an output of allan_offline or allan_fleet, not a recording"
+    if len(lines) < 2:
+        return None
+
+    def number(cell: str) -> bool:
+        try:
+            float(cell.strip().strip('"'))
+        except ValueError:
+            return cell.strip() == ""
+        return True
+
+    if not all(number(c) for c in lines[1].split(sep)):
+        return "its rows are not numbers (not an IMU recording)"
+    return None
+
+
 def expand_inputs(paths: Sequence[str | os.PathLike[str]], *,
-                  exclude: str | os.PathLike[str] | None = None) -> tuple[list[Path], bool]:
+                  exclude: str | os.PathLike[str] | None = None,
+                  skipped: list[tuple[Path, str]] | None = None) -> tuple[list[Path], bool]:
     """The recordings named on the command line, and whether this is a batch run.
 
     A rosbag2 directory (with ``metadata.yaml``) is one input; any other directory is searched
     recursively for rosbag2 directories and ``.mcap``/``.db3``/``.bag``/``.csv``/``.tsv`` files
     (sorted), skipping the directory ``exclude`` (the output directory, whose ``allan.csv``
-    files are no input). Missing paths are kept (their worker reports the error). Batch:
-    several inputs, or a directory of recordings.
+    files are no input) and CSV files that are not recordings (:func:`csv_skip_reason`: this
+    tool's own outputs, tables of text), which are listed in ``skipped`` with the reason. Missing
+    paths are kept (their worker reports the error). Batch: several inputs, or a directory of
+    recordings. A file named on the command line is always an input.
     """
     skip = Path(exclude).resolve() if exclude is not None else None
     out: list[Path] = []
@@ -377,8 +420,15 @@ def expand_inputs(paths: Sequence[str | os.PathLike[str]], *,
                     dirs[:] = []
                     continue
                 dirs.sort()
-                found.extend(r / f for f in sorted(files)
-                             if Path(f).suffix.lower() in RECORDING_SUFFIXES)
+                for f in sorted(files):
+                    if Path(f).suffix.lower() not in RECORDING_SUFFIXES:
+                        continue
+                    why = (csv_skip_reason(r / f) if Path(f).suffix.lower() in (".csv", ".tsv")
+                           else None)
+                    if why is None:
+                        found.append(r / f)
+                    elif skipped is not None:
+                        skipped.append((r / f, why))
             if unreadable and unreadable[0] == p:
                 unreadable = unreadable[1:]
                 found.append(p)            # the folder itself: its worker says why
@@ -559,6 +609,10 @@ def _analyse_imu(samples: Any, meta: dict[str, Any], opts: Options, display: str
         raise AnalysisFailure(f"{display} {topic}: {exc}; {_need_text(opts, cfg, fs)}") from None
     refuse(f"{display} {topic}", report["input"]["checks"])
     _check_tau_max(report, opts, cfg, display, topic)
+    if meta.get("storage") == "csv" and not opts.rostopic and "kalibr" in report:
+        report.setdefault("kalibr_notes", []).append(
+            f"rostopic {report['kalibr']['rostopic']} is a placeholder: a CSV input names no "
+            "topic; set the one your bags use with --rostopic")
     return report
 
 
@@ -893,7 +947,9 @@ def _cell(v: Any) -> str:
     if isinstance(v, float):
         if not math.isfinite(v):
             return ""
-        return f"{v:.4g}" if 1e-2 <= abs(v) < 1e5 else f"{v:.3e}"
+        if 1e3 <= abs(v) < 1e7:          # seconds, sample counts, rates: no 1.998e+04
+            return f"{v:.0f}"
+        return f"{v:.4g}" if 1e-2 <= abs(v) < 1e3 else f"{v:.3e}"
     return escape_name(str(v))
 
 
@@ -957,7 +1013,11 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         _err(f"{PROG}: error: cannot create the output directory: {_one_line(exc)}")
         return EXIT_USAGE
-    paths, batch = expand_inputs(args.inputs, exclude=out_root)
+    skipped: list[tuple[Path, str]] = []
+    paths, batch = expand_inputs(args.inputs, exclude=out_root, skipped=skipped)
+    for path, why in skipped:
+        if not opts.quiet:
+            _err(f"{PROG}: note: skipped {escape_name(str(path))}: {why}")
     names = input_names(paths) if batch else [""]
     displays = [escape_name(str(p)) for p in paths]
     outcomes: list[Outcome] = []

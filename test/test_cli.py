@@ -299,6 +299,9 @@ def test_csv_columns_and_units(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert code == 0, err
     ra = json.loads((tmp_path / "a" / "report.json").read_text())
     rb = json.loads((tmp_path / "b" / "report.json").read_text())
+    # a CSV names no topic: imu.yaml's rostopic is marked as a placeholder
+    assert "placeholder" in (tmp_path / "a" / "imu.yaml").read_text()
+    assert any("--rostopic" in n for n in ra["kalibr_notes"])
     for key in ("gyroscope_noise_density", "accelerometer_noise_density"):
         assert rb["kalibr"][key] == pytest.approx(ra["kalibr"][key], rel=1e-6)
     assert ra["kalibr"]["gyroscope_noise_density"] == pytest.approx(GYRO_N, rel=0.06)
@@ -529,3 +532,34 @@ def test_a_bag_in_mg_stops_and_converts_with_the_unit_flag(
     ref = analyze(s)
     assert rep["kalibr"]["accelerometer_noise_density"] == pytest.approx(
         ref["kalibr"]["accelerometer_noise_density"], rel=1e-6)
+
+
+def test_a_folder_skips_the_tools_own_outputs_and_tables_of_text(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A folder with a recording beside an earlier run's allan.csv/summary.csv and a CSV of
+    names: the recording is the only input; the rest are notes, not error rows (before: error
+    rows and exit code 2)."""
+    root = tmp_path / "recordings"
+    (root / "old_run").mkdir(parents=True)
+    _write_csv(root / "rec.csv", make_samples(120.0, seed=35))
+    code, _o, err = run(capsys, root / "rec.csv", "--out", root / "old_run", "--no-plot", "-q",
+                        "--columns", "t,gx,gy,gz,ax,ay,az")
+    assert code == 0, err
+    (root / "old_run" / "summary.csv").write_text("input,topic,samples,rate_hz\na,b,1,2\n")
+    (root / "names.csv").write_text("name,age\nbob,3\n")
+    code, _o, err = run(capsys, root, "--out", tmp_path / "out", "--no-plot",
+                        "--columns", "t,gx,gy,gz,ax,ay,az")
+    assert code == 0, err
+    with open(tmp_path / "out" / "summary.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["input"] for r in rows] == [str(root / "rec.csv")]
+    assert "skipped" in err and "allan.csv" in err and "names.csv" in err
+    assert "not a recording" in err and "not numbers" in err
+
+
+def test_summary_table_numbers_read_plainly() -> None:
+    from allan_ros.cli import _cell
+
+    assert _cell(19980.4) == "19980"          # static_s of a 5.5 h record (was 1.998e+04)
+    assert _cell(952.0) == "952" and _cell(9.862) == "9.862"
+    assert _cell(4.2e-4) == "4.200e-04" and _cell(float("nan")) == ""
