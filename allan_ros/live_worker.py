@@ -70,15 +70,17 @@ def stop_pool(pool: Executor) -> None:
     """Close ``pool`` without waiting for a job in progress: a worker process is terminated
     (its output files are written atomically, so the previous complete set stays), a worker
     thread is left to finish its job."""
-    procs = []
-    if isinstance(pool, ProcessPoolExecutor):
-        # no public way to stop a running job; _processes (stable since Python 3.2) is cleared
-        # by shutdown(), so it is read first
-        procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in procs:
+    if not isinstance(pool, ProcessPoolExecutor):
+        pool.shutdown(wait=False, cancel_futures=True)
+        return
+    # no public way to stop a running job: terminate the worker (_processes is stable since
+    # Python 3.2), wait for it, then let shutdown() join the pool's manager thread, which has
+    # seen the worker go; exiting with that thread still running prints an ignored exception
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
         if proc.is_alive():
             proc.terminate()
+        proc.join(timeout=5.0)
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def save(out_dir: str, report: Mapping[str, Any] | None,

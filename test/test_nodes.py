@@ -49,6 +49,13 @@ def ros() -> Iterator[tuple[Context, SingleThreadedExecutor]]:
     try:
         yield ctx, ex
     finally:
+        # a test that failed half-way leaves its nodes up: destroy them, or a latched publisher
+        # of this test can still be discovered by the next one on the same domain
+        for node in ex.get_nodes():
+            try:
+                node.destroy_node()
+            except Exception:  # already destroyed by the test
+                pass
         ex.shutdown()
         rclpy.shutdown(context=ctx)
 
@@ -329,6 +336,7 @@ def test_analyzer_matches_offline_analysis_and_latches(ros, tmp_path: Path) -> N
     # the report's input checks reach /diagnostics as WARN, as they reach the offline summary
     node.report["input"]["checks"] = [{"check": "dead_axis", "severity": "warning",
                                        "message": "gyro z is constant in every window"}]
+    node._last_data = time.monotonic()      # not STALE, however long the steps above took
     gyro_status = next(st for st in node.diagnostics() if st.name == "allan_analyzer: gyro")
     assert gyro_status.level == DiagnosticStatus.WARN
     assert "gyro z is constant" in gyro_status.message
@@ -436,8 +444,12 @@ def test_driver_and_analyzer_together_on_the_simulated_chip(ros) -> None:
     m = np.rint(curve[0, 0] * fs).astype(np.int64)
     segs = static_segments(samples, analyzer.analyzer.config.detector, fs=fs)
     offline = pooled_oavar(samples.accel, fs, m, segs).result(fs, m)
+    c = analyzer.analyzer.counters
+    where = (c, segs, [(b - a) / fs for a, b in segs], len(samples), fs,
+             float(np.max(np.diff(samples.t))), analyzer.analyzer.status().warnings)
+    assert offline.dev.shape[0] == curve.shape[2], where
     for a in range(3):
-        np.testing.assert_allclose(curve[a, 1], offline.dev[:, a], rtol=1e-9)
+        np.testing.assert_allclose(curve[a, 1], offline.dev[:, a], rtol=1e-9, err_msg=str(where))
     driver.destroy_node()
     analyzer.destroy_node()
     late.destroy_node()
