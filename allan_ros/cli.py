@@ -789,10 +789,10 @@ def _read(path: Path, opts: Options, progress: Any | None
 
 
 def _unit_scales(opts: Options) -> tuple[float, float]:
-    """Factors to rad/s and m/s^2 of ``--gyro-unit`` / ``--accel-unit``."""
-    g = {None: 1.0, "rad/s": 1.0, "deg/s": math.pi / 180.0}[opts.gyro_unit]
-    a = {None: 1.0, "m/s^2": 1.0, "g": 9.80665, "mg": 9.80665e-3}[opts.accel_unit]
-    return g, a
+    """Factors to rad/s and m/s^2 of ``--gyro-unit`` / ``--accel-unit`` (the CSV reader's)."""
+    from allan_ros.io.csv_reader import ACCEL_UNITS, GYRO_UNITS
+
+    return GYRO_UNITS[opts.gyro_unit or "rad/s"], ACCEL_UNITS[opts.accel_unit or "m/s^2"]
 
 
 @quiet

@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from allan_ros.cli_guards import in_range
 from allan_ros.trend import (
     DATE_FROM,
     TERMS,
@@ -76,14 +77,8 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _fraction(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a fraction >= 0, got {text!r}")
-    return v
+#: A finite number >= 0 (allan_offline's option-range type).
+_fraction = in_range(0.0, math.inf, lo_open=False)
 
 
 def _alpha(text: str) -> float:

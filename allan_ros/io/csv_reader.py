@@ -42,8 +42,9 @@ G0 = 9.80665
 """Standard gravity [m/s^2] (the unit 'g')."""
 
 IMU_COLUMNS = ("gx", "gy", "gz", "ax", "ay", "az")
-_GYRO_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0, "dps": np.pi / 180.0}
-_ACCEL_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "g": G0, "mg": 1e-3 * G0}
+#: Factors to rad/s and m/s^2 of the unit names ``--gyro-unit``/``--accel-unit`` accept.
+GYRO_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0, "dps": np.pi / 180.0}
+ACCEL_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "g": G0, "mg": 1e-3 * G0}
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 _SKIP = ("_", "-", "")
 _MISSING = ("", "nan", "na", "n/a", "null", "none", "-nan", "+nan")
@@ -304,11 +305,11 @@ def read_csv(
     ValueError
         Bad arguments (unknown unit, bad columns spec).
     """
-    if gyro_unit not in _GYRO_UNITS:
-        raise ValueError(f"gyro_unit must be one of {sorted(_GYRO_UNITS)}, got {gyro_unit!r}")
-    if accel_unit not in _ACCEL_UNITS:
+    if gyro_unit not in GYRO_UNITS:
+        raise ValueError(f"gyro_unit must be one of {sorted(GYRO_UNITS)}, got {gyro_unit!r}")
+    if accel_unit not in ACCEL_UNITS:
         raise ValueError(
-            f"accel_unit must be one of {sorted(_ACCEL_UNITS)}, got {accel_unit!r}"
+            f"accel_unit must be one of {sorted(ACCEL_UNITS)}, got {accel_unit!r}"
         )
     if time_unit is not None and time_unit not in _TIME_UNITS:
         raise ValueError(f"time_unit must be one of {sorted(_TIME_UNITS)}, got {time_unit!r}")
@@ -392,9 +393,9 @@ def read_csv(
     data = table
     for j, n in enumerate(used):
         if n in ("gx", "gy", "gz"):
-            data[:, j] *= _GYRO_UNITS[gyro_unit]
+            data[:, j] *= GYRO_UNITS[gyro_unit]
         elif n in ("ax", "ay", "az"):
-            data[:, j] *= _ACCEL_UNITS[accel_unit]
+            data[:, j] *= ACCEL_UNITS[accel_unit]
     valid = np.asarray(np.isfinite(data).all(axis=1), dtype=bool)   # NaN, inf, empty
     if t is not None:
         valid &= np.isfinite(t)
