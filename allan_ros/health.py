@@ -12,7 +12,10 @@ Analyzer, per sensor, first match wins:
 5. OK     "<static s> s static in <n> windows".
 
 Driver: ERROR on a bus fault since the last status, WARN when the achieved rate is below
-``RATE_WARN_FRACTION`` of the configured ODR, else OK.
+``RATE_WARN_FRACTION`` of the configured ODR, else OK. The achieved rate is counted in sensor
+time (:func:`sensor_rate_hz`): samples per second of the span their stamps cover, so a read
+that is merely late on a busy host does not lower it, and samples lost to a FIFO overrun or a
+failed burst (a jump in the stamps) do.
 """
 
 from __future__ import annotations
@@ -126,16 +129,28 @@ def analyzer_health(report: Report | Mapping[str, Any] | None, sensor: str, *,
     return Health(Level.OK, f"{static_time_s:.0f} s static in {windows} windows", values)
 
 
+def sensor_rate_hz(samples: int, span_s: float) -> float:
+    """Achieved sample rate [Hz] of one diagnostics period, in sensor time: ``samples``
+    published in it over ``span_s`` [s], the stamp of the newest minus the newest stamp of
+    the period before (so consecutive periods tile the stamp axis). 0 without samples."""
+    if samples <= 0 or not span_s > 0:
+        return 0.0
+    return samples / span_s
+
+
 def driver_health(achieved_hz: float, configured_hz: float, bus_errors: int,
-                  last_error: str | None) -> tuple[Level, str]:
+                  last_error: str | None, lost_samples: int = 0) -> tuple[Level, str]:
     """The driver's level and message for one diagnostics period: ERROR when the bus failed
-    in it, WARN below ``RATE_WARN_FRACTION`` of the configured rate [Hz], else OK."""
+    in it, WARN below ``RATE_WARN_FRACTION`` of the configured rate [Hz], else OK.
+    ``lost_samples`` (overrun, dropped) in the period are named in the message."""
+    lost = f"; {lost_samples} samples lost" if lost_samples else ""
     if bus_errors:
-        return Level.ERROR, f"bus fault: {last_error}"
+        return Level.ERROR, f"bus fault: {last_error}{lost}"
     if achieved_hz < RATE_WARN_FRACTION * configured_hz:
-        return Level.WARN, f"rate {achieved_hz:.1f} Hz below configured {configured_hz} Hz"
-    return Level.OK, f"streaming at {achieved_hz:.1f} Hz"
+        return Level.WARN, (f"rate {achieved_hz:.1f} Hz below configured {configured_hz} Hz"
+                            f"{lost}")
+    return Level.OK, f"streaming at {achieved_hz:.1f} Hz{lost}"
 
 
 __all__ = ["MAX_WARNINGS", "RATE_WARN_FRACTION", "Health", "Level", "analyzer_health",
-           "driver_health", "format_term", "report_warnings", "term_limits"]
+           "driver_health", "format_term", "report_warnings", "sensor_rate_hz", "term_limits"]

@@ -14,6 +14,7 @@ from allan_ros.health import (
     driver_health,
     format_term,
     report_warnings,
+    sensor_rate_hz,
     term_limits,
 )
 
@@ -95,6 +96,16 @@ def test_driver_rate_rule(achieved: float, errors: int, want: Level) -> None:
         assert message == "bus fault: NACK at 0x6B"
     elif want is Level.WARN:
         assert message == f"rate {achieved:.1f} Hz below configured 119.0 Hz"
+
+
+def test_driver_rate_is_counted_in_sensor_time_and_names_lost_samples() -> None:
+    # 60 samples over the 0.5 s their stamps span: 120 Hz, however late they were read
+    assert sensor_rate_hz(60, 0.5) == 120.0
+    assert sensor_rate_hz(0, 0.5) == 0.0 and sensor_rate_hz(5, 0.0) == 0.0
+    level, message = driver_health(sensor_rate_hz(40, 0.5), 119.0, 0, None, lost_samples=20)
+    assert level is Level.WARN
+    assert message == "rate 80.0 Hz below configured 119.0 Hz; 20 samples lost"
+    assert driver_health(119.0, 119.0, 0, None, 1)[1] == "streaming at 119.0 Hz; 1 samples lost"
 
 
 def test_levels_are_rep107_bytes_and_terms_format() -> None:

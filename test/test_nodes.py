@@ -144,9 +144,15 @@ def test_driver_sim_publishes_rep145_imu_at_the_configured_rate(ros) -> None:
     assert temps[-1].temperature == pytest.approx(30.0, abs=1.0)
     st = [s for a in diags for s in a.status if s.name == "lsm9ds1_driver: imu"][-1]
     kv = {v.key: v.value for v in st.values}
-    assert st.level == DiagnosticStatus.OK, st.message
     assert float(kv["configured_rate_hz"]) == 238.0
-    assert float(kv["achieved_rate_hz"]) == pytest.approx(238.0, rel=0.15)
+    # the rate is counted in sensor time: late reads on a busy host leave it at the ODR, only
+    # samples lost to a FIFO overrun lower it, and then the status says how many
+    lost = int(kv["samples_lost"]) + int(kv["samples_dropped"])
+    if st.level == DiagnosticStatus.OK:
+        assert float(kv["achieved_rate_hz"]) == pytest.approx(238.0, rel=0.1)
+    else:
+        assert st.level == DiagnosticStatus.WARN and lost > 0, st.message
+        assert "samples lost" in st.message
     assert "LSM9DS1" in st.hardware_id
     node.destroy_node()
     probe.destroy_node()

@@ -111,7 +111,8 @@ class DriverCounters:
     samples : int
         IMU samples returned.
     fifo_overruns : int
-        Reads that found FIFO_SRC.OVRN set (samples were overwritten in the chip).
+        Reads that found FIFO_SRC.OVRN set (samples were overwritten in the chip), from
+        the stream's first sample on.
     samples_lost : int
         Samples estimated lost (overruns, failed bursts) from the gap in the sample clock.
     bus_errors : int
@@ -478,8 +479,10 @@ class LSM9DS1Driver:
         count = min(src & R.FIFO_SRC_FSS_MASK, R.FIFO_DEPTH)
         overrun = bool(src & R.FIFO_SRC_OVRN)
         if overrun:
-            # one event per overrun: OVRN stays set until a sample is read (DS §3.5.3)
-            if not self._ovrn_open:
+            # one event per overrun: OVRN stays set until a sample is read (DS §3.5.3). Before
+            # the stream's first sample nothing was lost (the node's first timer tick may come
+            # after the FIFO filled up): the stream starts at the first read
+            if not self._ovrn_open and self._t_ref is not None:
                 self._c["fifo_overruns"] += 1
             self._gap = True
 

@@ -20,7 +20,7 @@ from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Imu, MagneticField, Temperature
 
-from allan_ros.health import driver_health
+from allan_ros.health import driver_health, sensor_rate_hz
 from allan_ros.lsm9ds1 import (
     Bus,
     DeviceNotFoundError,
@@ -196,6 +196,9 @@ class LSM9DS1DriverNode(Node):
         self._errors_since_diag = 0
         self._diag_t = self._now()
         self._diag_samples = 0
+        self._stamp_ref: float | None = None   # newest stamp at the last status [s]
+        self._last_stamp: float | None = None  # newest stamp published [s]
+        self._lost_ref = 0
         self._last_temp = math.nan
         period = float(self.values["read_period_s"])
         if period >= 32.0 / cfg.odr_hz:
@@ -252,6 +255,10 @@ class LSM9DS1DriverNode(Node):
             self.pub_imu.publish(msg)
         self.published += n
         self._diag_samples += n
+        if self._stamp_ref is None:  # the very first sample opens the first span
+            self._stamp_ref = float(imu.t[0])
+            self._diag_samples -= 1
+        self._last_stamp = float(imu.t[-1])
 
     def _publish_mag(self, t: np.ndarray, mag: np.ndarray) -> None:
         cov = diagonal_covariance([self.values["magnetic_field_stddev"] ** 2] * 3)
@@ -266,15 +273,23 @@ class LSM9DS1DriverNode(Node):
     # ------------------------------------------------------------------ health
     def _on_diagnostics(self) -> None:
         now = self._now()
-        dt = max(now - self._diag_t, 1e-9)
-        achieved = self._diag_samples / dt
+        # sensor time: a read that is late on a busy host does not lower the rate, samples
+        # lost to an overrun (a jump in the stamps) do; delivered is per second of wall time
+        span = (self._last_stamp - self._stamp_ref
+                if self._last_stamp is not None and self._stamp_ref is not None else 0.0)
+        achieved = sensor_rate_hz(self._diag_samples, span)
+        delivered = self._diag_samples / max(now - self._diag_t, 1e-9)
         self._diag_t, self._diag_samples = now, 0
+        if self._last_stamp is not None:
+            self._stamp_ref = self._last_stamp
         c = self.driver.counters.as_dict()
+        lost = c["samples_lost"] + c["samples_dropped"]
         configured = self.cfg.odr_hz
         level, message = driver_health(achieved, configured, self._errors_since_diag,
-                                       self.last_error)
-        self._errors_since_diag = 0
+                                       self.last_error, lost - self._lost_ref)
+        self._errors_since_diag, self._lost_ref = 0, lost
         values = [("configured_rate_hz", configured), ("achieved_rate_hz", achieved),
+                  ("delivered_rate_hz", delivered),
                   ("gyro_lowpass_hz", min(self.cfg.gyro_cutoffs_hz)),
                   ("rate_estimate_hz", self.driver.rate_estimate_hz),
                   ("published", self.published), ("temperature_c", self._last_temp),
