@@ -1,5 +1,6 @@
-"""The numeric core of the IEEE 952 noise-model fit: basis, EDF fallback, correlation model,
-the constrained chi-square ML fitter, profile-likelihood bounds and the goodness of fit.
+"""The numeric core of the IEEE 952 noise-model fit: basis, EDF fallback, the sandwich
+inflation, the constrained chi-square ML fitter, profile-likelihood bounds and the goodness of
+fit (the correlation matrix it takes comes from :mod:`allan_ros.avar_cov`).
 
 The method is described in :mod:`allan_ros.noise_model` (which builds the per-axis fit, its
 term selection, read-offs and advice on top of these pieces); everything here is pure numpy /
@@ -22,7 +23,6 @@ from allan_ros.ieee952 import FLICKER_FLOOR, TERMS, term_avar
 __all__ = ["TERMS", "GoodnessOfFit", "MISFIT_P", "approx_edf", "model_avar"]
 
 _FLOOR = FLICKER_FLOOR
-_SLOPE_VAR = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])  # log-log slope of each AVAR term
 
 
 # ----------------------------------------------------------------------------- basis / model
@@ -67,7 +67,8 @@ def _edf_type(mu: int, n: float, m: np.ndarray) -> np.ndarray:
 
 
 def approx_edf(tau: np.ndarray, fs: float, n_samples: int, mu: np.ndarray) -> np.ndarray:
-    """Approximate EDF of overlapping AVAR points (used when no EDF is given, and for advice).
+    """Approximate EDF of overlapping AVAR points (the first fit's weights when no EDF is
+    given).
 
     Parameters
     ----------
@@ -90,54 +91,7 @@ def approx_edf(tau: np.ndarray, fs: float, n_samples: int, mu: np.ndarray) -> np
     return np.exp((1.0 - frac) * e0 + frac * e1)
 
 
-def _mixture_edf(tau: np.ndarray, fs: float, n_samples: int, c: np.ndarray) -> np.ndarray:
-    """EDF of a point where several independent noises add (conservative bound).
-
-    With ``w_k`` the share of term k in the model AVAR and ``nu_k`` the EDF of a pure noise of
-    that type (NIST SP 1065 Table 5), ``1/nu = (sum_k w_k / sqrt(nu_k))^2`` (Cauchy-Schwarz
-    bound on the cross terms of the quadratic estimator).
-    """
-    phi = _basis(tau)
-    parts = phi * c[None, :]
-    tot = parts.sum(axis=1)
-    tot = np.where(tot > 0, tot, 1.0)
-    s = np.zeros(tau.size)
-    for j, mu in enumerate((-2.0, -1.0, 0.0, 1.0, 1.0)):
-        if c[j] <= 0:
-            continue
-        nu_j = approx_edf(tau, fs, n_samples, np.full(tau.size, mu))
-        s += (parts[:, j] / tot) / np.sqrt(nu_j)
-    return np.where(s > 0, 1.0 / np.maximum(s, 1e-300) ** 2, np.inf)
-
-
 # ----------------------------------------------------------------------------- correlation
-
-
-def _local_slope(phi: np.ndarray, c: np.ndarray, slopes: np.ndarray | None = None
-                 ) -> np.ndarray:
-    """Log-log slope of the model AVAR at each point: the columns' slopes (``slopes`` (k, p);
-    default the five power laws) weighted by their shares."""
-    parts = phi * c[None, :]
-    tot = parts.sum(axis=1)
-    if slopes is None:
-        num = parts @ _SLOPE_VAR
-    else:
-        num = (parts * slopes).sum(axis=1)
-    return np.where(tot > 0, num / np.where(tot > 0, tot, 1.0), -1.0)
-
-
-def _corr_matrix(tau: np.ndarray, mu: np.ndarray) -> np.ndarray:
-    """Correlation model of overlapping AVAR estimates (see the module docstring)."""
-    lt = np.log2(tau)
-    d = np.abs(lt[:, None] - lt[None, :])
-    mb = 0.5 * (mu[:, None] + mu[None, :])
-    mc = np.clip(mb, -1.0, 1.0)
-    ell = np.exp(np.interp(mc, [-1.0, 0.0, 1.0], np.log([1.33, 1.99, 3.29])))
-    p = np.interp(mc, [-1.0, 0.0, 1.0], [1.6, 1.5, 1.8])
-    rho = np.exp(-((d / ell) ** p))
-    tq = np.clip(-1.0 - mb, 0.0, 1.0)  # weight of white-angle (quantization) behaviour
-    rho_q = np.where(d > 0, 0.5, 1.0)
-    return (1.0 - tq) * rho + tq * rho_q
 
 
 def _kappa(g: np.ndarray, corr: np.ndarray, j: int, active: np.ndarray) -> float:
@@ -176,18 +130,14 @@ class _Fitter:
     """Constrained chi-square ML fit of c >= 0 with some coefficients optionally fixed."""
 
     def __init__(self, tau: np.ndarray, a: np.ndarray, nu: np.ndarray,
-                 extra: np.ndarray | None = None, extra_slopes: np.ndarray | None = None
-                 ) -> None:
+                 extra: np.ndarray | None = None) -> None:
         """``extra`` (k, e): further non-negative basis columns after the five IEEE 952 ones
-        (a Gauss-Markov term at a fixed correlation time), ``extra_slopes`` their local
-        log-log slopes (k, e)."""
+        (a Gauss-Markov term at a fixed correlation time, a sinusoid at a fixed frequency)."""
         self.a, self.nu = a, nu
         self.phi = _basis(tau)
         k = self.phi.shape[0]
-        self.slopes = np.broadcast_to(_SLOPE_VAR, (k, 5))
         if extra is not None:
             self.phi = np.hstack([self.phi, np.asarray(extra).reshape(k, -1)])
-            self.slopes = np.hstack([self.slopes, np.asarray(extra_slopes).reshape(k, -1)])
         self.p = self.phi.shape[1]
         self.sw = np.sqrt(nu / 2.0)
 
@@ -286,7 +236,7 @@ def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
         else:
             try:
                 lo = brentq(lambda v, t=thr: excess(v) - t, 0.0, c_hat[j], xtol=1e-12 * c_hat[j],
-                            rtol=1e-6, maxiter=60)
+                            rtol=1e-5, maxiter=60)
             except ValueError:
                 lo = 0.0
         # upper bound: geometric search then Brent in log v
@@ -306,7 +256,7 @@ def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
         else:
             try:
                 lv = brentq(lambda u, t=thr: excess(math.exp(u)) - t, math.log(v_lo),
-                            math.log(v_hi), xtol=1e-6, maxiter=60)
+                            math.log(v_hi), xtol=1e-5, maxiter=60)
                 hi = math.exp(lv)
             except ValueError:
                 hi = v_hi

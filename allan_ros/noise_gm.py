@@ -97,26 +97,22 @@ class GMProfile:
     start: np.ndarray                # warm start, one value per column
     column: Callable[[np.ndarray, float], np.ndarray] = field(
         default=lambda t, p: gm_avar(t, 1.0, p))
-    slope: Callable[[np.ndarray, float], np.ndarray] = field(default=lambda t, p: gm_slope(t, p))
-    before: tuple[np.ndarray, np.ndarray] | None = None   # (cols (k, e), slopes (k, e))
-    after: tuple[np.ndarray, np.ndarray] | None = None
+    before: np.ndarray | None = None   # fixed extra columns before the varying one (k, e)
+    after: np.ndarray | None = None    # and after it
     cache: dict[float, tuple[float, np.ndarray, _Fitter]] = field(default_factory=dict)
 
     @property
     def j(self) -> int:
         """Index of the varying column."""
-        return 5 + (0 if self.before is None else self.before[0].shape[1])
+        return 5 + (0 if self.before is None else self.before.shape[1])
 
     def fitter(self, p: float) -> _Fitter:
         cols = [self.column(self.t, p)[:, None]]
-        slopes = [self.slope(self.t, p)[:, None]]
         if self.before is not None:
-            cols.insert(0, self.before[0])
-            slopes.insert(0, self.before[1])
+            cols.insert(0, self.before)
         if self.after is not None:
-            cols.append(self.after[0])
-            slopes.append(self.after[1])
-        return _Fitter(self.t, self.a, self.nu, np.hstack(cols), np.hstack(slopes))
+            cols.append(self.after)
+        return _Fitter(self.t, self.a, self.nu, np.hstack(cols))
 
     def at(self, p: float) -> tuple[float, np.ndarray, _Fitter]:
         """``(deviance, c, fitter)`` of the fit with the varying column at ``p``."""
@@ -237,15 +233,6 @@ SINE_PER_DECADE = 16
 
 #: AVAR of a rate sinusoid (IEEE Std 952 Annex C)
 sine_avar = sinusoid_avar
-
-
-def sine_slope(tau: np.ndarray, freq: float) -> np.ndarray:
-    """Local log-log slope of :func:`sine_avar`, ``4 x cot x - 2`` (+2 for x << 1), clipped
-    to [-2, 2] (it is infinite at the zeros, where the term has no share)."""
-    x = math.pi * float(freq) * np.asarray(tau, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v = 4.0 * x / np.tan(x) - 2.0
-    return np.clip(np.nan_to_num(v, nan=0.0, posinf=2.0, neginf=-2.0), -2.0, 2.0)
 
 
 def sine_dlogf(tau: np.ndarray, freq: float) -> np.ndarray:

@@ -22,24 +22,23 @@ version of the relative-weighted NNLS of ``nmayorov/allan-variance``: a point wi
 (short tau) counts more than the last, noisy points, and the weights come from the model rather
 than from the noisy data (which would bias the fit low).
 
-Where several noises mix at one tau, the single-noise-type EDF overstates the information of
-the point: the EDF used is ``min(edf, nu_mix)`` with ``1/nu_mix = (sum_k w_k/sqrt(nu_k))^2``
-(``w_k`` the share of term k in the first fit's model, ``nu_k`` the NIST SP 1065 Table 5 EDF of
-that pure noise type; a Cauchy-Schwarz bound on the cross terms), followed by a refit.
+The EDF of each point is then taken from the fitted model itself (:mod:`allan_ros.avar_cov`:
+``2 model_i^2 / Var(a_i)`` with the exact variance of an overlapping estimate under that
+model, cross terms of mixed noises included), the smaller of it and the curve's EDF where one
+is given (a pooled curve's EDF knows its window edges), followed by a refit.
 
 Correlated points. Overlapping AVAR estimates at neighbouring tau share most of their data and
 are strongly correlated; a likelihood that multiplies them as if independent is
 over-confident. We use the likelihood as a composite likelihood and correct its curvature with
-the sandwich estimator: with ``G`` the whitened Jacobian and ``C`` a model of the correlation
-matrix of the standardised errors, ``Cov(c) = H^-1 G' C G H^-1`` (``H = G'G``), and per term
-the inflation ``kappa_j = [H^-1 G'CG H^-1]_jj / [H^-1]_jj >= 1``. ``C`` depends on the octave
-distance ``d = |log2(tau_i/tau_j)|`` and the local noise type (the model's local log-log
-slope ``mu``): ``rho = exp(-(d/l)^p)`` with ``(l, p) = (1.33, 1.6)`` for white rate noise
-(mu = -1), ``(1.99, 1.5)`` for flicker (mu = 0), ``(3.29, 1.8)`` for rate random walk
-(mu = +1), interpolated in ``mu``, and ``rho = 0.5`` (d > 0) for quantization (white angle)
-noise. These were measured by Monte Carlo of overlapping AVAR on half-octave grids (400
-records of 2^15 samples per noise type); the coverage test in ``test/test_noise_model.py``
-checks the resulting intervals on independent synthetic records.
+the sandwich estimator: with ``G`` the whitened Jacobian and ``C`` the correlation matrix of
+the standardised errors, ``Cov(c) = H^-1 G' C G H^-1`` (``H = G'G``), and per term the
+inflation ``kappa_j = [H^-1 G'CG H^-1]_jj / [H^-1]_jj >= 1``. ``C`` is the exact correlation
+of the overlapping estimates under the fitted model (:mod:`allan_ros.avar_cov`: from each
+term's generalised covariance of the angle, the Gauss-Markov term's included; no Monte-Carlo
+constants). It replaced a model interpolated in the local log-log slope between pure noise
+types, which missed the cross terms where two noises mix: where quantization hands over to
+white rate noise it said 0.37-0.51 for correlations the data put at 0.15-0.39, and Q's
+intervals covered on 84 % of the axes instead of 95 %.
 
 The model and its intervals. N, B and K are always in the model (they are what an IMU has);
 Q and R enter only where the data demand them: the likelihood-ratio statistic of their
@@ -82,14 +81,8 @@ tau = 3 s on the +1/2 line, Q at tau = sqrt(3) s on the -1 line, R at tau = sqrt
 line; B = min(ADEV) / sqrt(2 ln2/pi) = min / 0.664 (ori-drs/allan_variance_ros omits the
 0.664). A read-off is None when no point has a local slope within 0.25 of the target.
 
-Record-length advice. For each term, the extra record length [s] after which its 68 % interval
-is within +-10 % of the value. The Fisher (sandwich) relative standard deviation of the
-coefficient, ``sd(c_j) / (2 c_j)``, is computed for a record ``s`` times longer (the same tau
-density extended to ``s`` times the longest tau, EDF from the NIST SP 1065 Table 5
-approximations for the locally dominant noise type, the fitted model; a non-identifiable term
-at its 95 % upper bound), scaled by the ratio of the profile half-width to the Fisher value on
-the present record, and solved for 0.1 in ``s``. None when more than 1e4 times the record would
-be needed or the record length is unknown.
+Record-length advice (:func:`allan_ros.noise_advice.record_advice`): for each term, the
+extra record length [s] after which its 68 % interval is within +-10 % of the value.
 
 Discrete-time values (:func:`allan_ros.noise_outputs.discrete_time`): white-noise variance per
 sample ``N^2 fs`` (the ``sensor_msgs/Imu`` covariance diagonal), bias random-walk variance per step
@@ -129,23 +122,21 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import minimize_scalar
 
+from allan_ros.avar_cov import AvarCovariance, covariance_model
 from allan_ros.edf import chi2_ppf
+from allan_ros.noise_advice import record_advice
 from allan_ros.noise_fit import (
     _FLOOR,
     MISFIT_P,
     TERMS,
     GoodnessOfFit,
     _basis,
-    _corr_matrix,
     _Fitter,
     _goodness,
     _kappa,
-    _local_slope,
-    _mixture_edf,
     _profile_bounds,
-    _sandwich_sd,
     approx_edf,
     model_avar,
 )
@@ -163,7 +154,6 @@ from allan_ros.noise_gm import (
     sine_avar,
     sine_dlogf,
     sine_range,
-    sine_slope,
 )
 
 __all__ = [
@@ -461,12 +451,15 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
     if t.size > FIT_MAX_POINTS:  # dense grids ('all'): the fit's k x k correlation matrix
         keep = _log_thin(t, FIT_MAX_POINTS)
         t, a, nu = t[keep], a[keep], nu[keep]
+    assert fs is not None   # set above from t[0] when not given (t is not empty here)
+    cov = covariance_model(t, float(fs), n_samples)
     fitter = _Fitter(t, a, nu)
     c_hat, d_min = fitter.fit()
-    if n_samples is not None and fs is not None:
-        # points where several noises mix have a lower EDF than the single-type value
-        nu_mix = _mixture_edf(t, fs, int(n_samples), c_hat)
-        nu = nu_mix if edf is None else np.minimum(nu, nu_mix)
+    if n_samples is not None:
+        # the EDF of each point under the fitted model (avar_cov): where several noises mix
+        # it differs from the single-type value the curve's EDF assumed
+        nu_model = cov.edf(c_hat, fitter.phi @ c_hat)
+        nu = nu_model if edf is None else np.minimum(nu, nu_model)
         fitter = _Fitter(t, a, nu)
         c_hat, d_min = fitter.fit(start=c_hat)
     # The model: N, B and K always (they are what an IMU has, and a term dropped because it
@@ -478,7 +471,7 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
         if not model_terms[j]:
             continue
         g0 = fitter.phi * (fitter.sw / (fitter.phi @ c_hat))[:, None]
-        corr0 = _corr_matrix(t, _local_slope(fitter.phi, c_hat))
+        corr0 = cov.correlation(c_hat)
         if c_hat[j] > 0:
             sub = model_terms.copy()
             sub[j] = False
@@ -501,7 +494,8 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
     if gm_range_t is not None:
         prof = GMProfile(t, a, nu, np.append(model_terms, True), np.append(c_hat, 0.0))
         t_try = gm_search(prof, gm_range_t)
-        gm_stat, entered = _entry(t, prof, t_try, d_min, model_terms, extras, "gm", GM_ENTER)
+        gm_stat, entered = _entry(cov, prof, t_try, d_min, model_terms, extras, "gm",
+                                  GM_ENTER)
         if entered:
             d_min, c_hat, fitter = prof.at(t_try)
             model_terms = np.append(model_terms, True)
@@ -510,11 +504,11 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
     sine_stat = float("nan")
     sprof = None
     if sine_range_f is not None:
-        before = (fitter.phi[:, 5:], fitter.slopes[:, 5:]) if fitter.p > 5 else None
+        before = fitter.phi[:, 5:] if fitter.p > 5 else None
         sprof = GMProfile(t, a, nu, np.append(model_terms, True), np.append(c_hat, 0.0),
-                          column=_sine_unit, slope=sine_slope, before=before)
+                          column=_sine_unit, before=before)
         f_try = gm_search(sprof, sine_range_f, SINE_PER_DECADE)
-        sine_stat, entered = _entry(t, sprof, f_try, d_min, model_terms, extras, "sine",
+        sine_stat, entered = _entry(cov, sprof, f_try, d_min, model_terms, extras, "sine",
                                     SINE_ENTER)
         if entered:
             d_min, c_hat, fitter = sprof.at(f_try)
@@ -523,11 +517,10 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
             if prof is not None and extras[0][0] == "gm":
                 # the Gauss-Markov profile again, with the sinusoid beside it
                 prof = GMProfile(t, a, nu, model_terms.copy(), c_hat.copy(),
-                                 after=(_sine_unit(t, f_try)[:, None],
-                                        sine_slope(t, f_try)[:, None]))
+                                 after=_sine_unit(t, f_try)[:, None])
     # every term's interval and identifiability in that model: its other terms refitted
     # (>= 0) at every profile point
-    g, corr = _whitened(t, fitter, c_hat, extras)
+    g, corr = _whitened(cov, fitter, c_hat, extras)
     active = np.append(model_terms & (c_hat > 0), [True] * len(extras))
     gof = _goodness(t, fitter, np.append(c_hat, np.ones(len(extras))), d_min, g, corr)
     terms: dict[str, Term] = {}
@@ -571,7 +564,7 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
     tau_b = _tau_of_min(t, c_hat, extras)
     # the advice extrapolates the five power-law terms (a Gauss-Markov term or sinusoid, where
     # fitted, is left out of that extrapolation)
-    advice = _record_advice(t, fitter, c_hat[:5], terms, corr, fs, n_samples)
+    advice = record_advice(t, c_hat[:5], terms, fs, n_samples)
     return AxisFit(terms, readoffs, slope0, advice, sensor=sensor,
                    fs=None if fs is None else float(fs),
                    n_samples=None if n_samples is None else int(n_samples), tau_b=tau_b,
@@ -591,17 +584,19 @@ _JACOBIAN = {"gm": gm_dlogt, "sine": sine_dlogf}
 _COLUMN = {"gm": lambda t, p: gm_avar(t, 1.0, p), "sine": _sine_unit}
 
 
-def _whitened(t: np.ndarray, fitter: _Fitter, c: np.ndarray,
+def _whitened(cov: AvarCovariance, fitter: _Fitter, c: np.ndarray,
               extras: Sequence[tuple[str, int, float]]) -> tuple[np.ndarray, np.ndarray]:
     """Whitened Jacobian (the fitter's columns, then one column per nonlinear parameter of
-    ``extras``: ln T, ln f0) and the correlation model of the fit ``c``."""
+    ``extras``: ln T, ln f0) and the correlation of the points under the fit ``c``."""
+    t = cov.tau
     model = fitter.phi @ c
     jac = [(c[j] * _JACOBIAN[kind](t, p))[:, None] for kind, j, p in extras]
     g = np.hstack([fitter.phi, *jac]) * (fitter.sw / model)[:, None]
-    return g, _corr_matrix(t, _local_slope(fitter.phi, c, fitter.slopes))
+    return g, cov.correlation(c, extras)
 
 
-def _entry(t: np.ndarray, prof: GMProfile, p: float, d_base: float, model_terms: np.ndarray,
+def _entry(cov: AvarCovariance, prof: GMProfile, p: float, d_base: float,
+           model_terms: np.ndarray,
            extras: list[tuple[str, int, float]], kind: str, threshold: float
            ) -> tuple[float, bool]:
     """The entry statistic of the varying column of ``prof`` at ``p`` (deviance drop over its
@@ -610,10 +605,10 @@ def _entry(t: np.ndarray, prof: GMProfile, p: float, d_base: float, model_terms:
     if not (c1[prof.j] > 0 and d1 < d_base):
         return 0.0, False
     ex = [*extras, (kind, prof.j, p)]
-    g1, corr1 = _whitened(t, f1, c1, ex)
+    g1, corr1 = _whitened(cov, f1, c1, ex)
     terms1 = np.append(model_terms, True)
     act1 = np.append(terms1 & (c1 > 0), [True] * len(ex))
-    gof1 = _goodness(t, f1, np.append(c1, np.ones(len(ex))), d1, g1, corr1)
+    gof1 = _goodness(cov.tau, f1, np.append(c1, np.ones(len(ex))), d1, g1, corr1)
     stat = (d_base - d1) / (_kappa(g1, corr1, prof.j, act1) * gof1.scale)
     return float(stat), bool(stat >= threshold)
 
@@ -696,65 +691,6 @@ def _tau_of_min(t: np.ndarray, c: np.ndarray,
         if res.fun <= float(model(grid[i:i + 1])[0]):
             return float(math.exp(res.x))
     return float(grid[i])
-
-
-def _record_advice(t: np.ndarray, fitter: _Fitter, c_hat: np.ndarray, terms: dict[str, Term],
-                   corr: np.ndarray, fs: float | None,
-                   n_samples: int | None) -> dict[str, float | None]:
-    out: dict[str, float | None] = dict.fromkeys(TERMS)
-    if n_samples is None or fs is None or t.size < 3:
-        return out
-    n0 = int(n_samples)
-    duration = n0 / fs
-    per_ln = (t.size - 1) / max(math.log(t[-1] / t[0]), 1e-12)
-    for j, name in enumerate(TERMS):
-        term = terms[name]
-        c = c_hat.copy()
-        c[j] = term.value**2 if term.identifiable else term.hi95**2
-        if not c[j] > 0:
-            continue
-        cols = np.flatnonzero(c > 0)
-        k = int(np.flatnonzero(cols == j)[0])
-
-        def rel_sd(s: float, c: np.ndarray = c, cols: np.ndarray = cols, k: int = k) -> float:
-            npts = max(3, int(round(per_ln * math.log(t[-1] * s / t[0]))) + 1)
-            tt = np.geomspace(t[0], t[-1] * s, npts)
-            phi = _basis(tt)
-            mod = phi @ c
-            mu = _local_slope(phi, c)
-            nu = approx_edf(tt, fs, int(n0 * s), mu)
-            g = phi * (np.sqrt(nu / 2.0) / mod)[:, None]
-            sd = _sandwich_sd(g, _corr_matrix(tt, mu), cols)[k]
-            return float(sd / (2.0 * c[cols[k]]))
-
-        try:
-            r1 = rel_sd(1.0)
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
-            continue
-        if term.identifiable and term.value > 0:
-            half = 0.5 * (term.hi68 - term.lo68) / term.value
-            factor = half / r1 if r1 > 0 else 1.0
-        else:
-            factor = 1.0
-
-        sds = {1.0: r1}   # brentq asks again for its bracket's ends
-
-        def f(ls: float, factor: float = factor, rel_sd: Any = rel_sd,
-              sds: dict[float, float] = sds) -> float:
-            s = math.exp(ls)
-            if s not in sds:
-                sds[s] = rel_sd(s)
-            return factor * sds[s] - 0.1
-
-        if f(0.0) <= 0:
-            out[name] = 0.0
-            continue
-        ls_max = math.log(1e4)
-        if f(ls_max) > 0:
-            continue
-        ls = brentq(f, 0.0, ls_max, xtol=1e-3)
-        out[name] = float((math.exp(ls) - 1.0) * duration)
-    return out
 
 
 def _n_samples_of(result: Any) -> int | None:

@@ -14,7 +14,10 @@ in the same run, median of ``--repeat``:
 * the peer: the same six curves from the samples, ``allan.oadev`` on the grid (the estimate
   the fit is made from; a fixed numeric workload that shows the load of the run).
 
-Wall and CPU (this thread) times; the load average is printed at start and end.
+Before each timed fit the fit's per-record covariance models are dropped (the grid's part is
+kept), as in the analyzer, whose grid is fixed while its record grows between publications;
+the first fit on the grid (the grid's kernels built too) is printed apart. Wall and CPU (this
+thread) times; the load average is printed at start and end.
 """
 
 from __future__ import annotations
@@ -64,16 +67,28 @@ def main() -> None:
         curves["gyro"] = allan.oadev(gyro, fs, taus=taus)
         curves["accel"] = allan.oadev(accel, fs, taus=taus)
 
+    try:
+        from allan_ros import avar_cov
+    except ImportError:         # code from before the exact covariance model
+        avar_cov = None
+
+    def new_record() -> None:
+        if avar_cov is not None:
+            avar_cov._MODELS.clear()
+
     def fit() -> None:
+        new_record()
         build_report(curves, config=cfg, windows=windows, input_meta={"source": "bench"})
 
     tmp = tempfile.mkdtemp()
 
     def save() -> None:
+        new_record()
         rep = build_report(curves, config=cfg, windows=windows, input_meta={"source": "bench"})
         write_outputs(rep, tmp, plot=True)
 
     peer()
+    first = timed(fit)          # the grid's kernels are built here
     save()                      # warm: matplotlib's import belongs to the first save only
     res: dict[str, list[tuple[float, float]]] = {"fit": [], "save": [], "peer": []}
     for _ in range(args.repeat):
@@ -81,6 +96,8 @@ def main() -> None:
         res["fit"].append(timed(fit))
         res["save"].append(timed(save))
     print(f"6 axes x {m.size} taus ({n:,} samples at {fs:g} Hz per axis)")
+    print(f"  first fit on the grid          wall {first[0] * 1e3:7.0f} ms, CPU "
+          f"{first[1] * 1e3:7.0f} ms")
     names = {"fit": "fit (build_report, 6 axes)", "save": "~/save (fit + files + plot)",
              "peer": "peer: the 6 curves (oadev)"}
     for k, v in res.items():

@@ -20,7 +20,6 @@ target rate on the number of axes behind each fraction): a seed cannot fail a tr
 in the slow run (102 axes per scenario) a shortfall of a few per cent fails. CI runs 6
 records (18 axes) per scenario, which catches gross errors (the old elimination rule covered K
 on half the axes); ``ALLAN_ROS_MONTE_CARLO=long`` runs 34 (102 axes, 6 h records included).
-Quantization's coverage is checked against 80 % (measured 84 %; see the README).
 """
 
 from __future__ import annotations
@@ -35,7 +34,6 @@ from allan_ros.noise_model import TERMS
 
 # the long Monte Carlo runs by hand (its figures are the README's tables); CI runs the short one
 SLOW = os.environ.get("ALLAN_ROS_MONTE_CARLO") == "long"
-COVER = {"quantization": 0.80}     # the others: 0.93
 
 
 def _ok(rate: float, target: float, n: int, at_least: bool) -> bool:
@@ -63,7 +61,7 @@ def judge(sc: Scenario, tal: Tally) -> list[str]:
         nu = tal.axes - ni
         if truth[t] > 0 and ni >= 10:
             cov = tal.covered[t] / ni
-            if not _ok(cov, COVER.get(t, 0.93), ni, True):
+            if not _ok(cov, 0.93, ni, True):
                 problems.append(f"{t}: 95 % interval covers on {cov:.2f} of {ni} axes")
         if truth[t] == 0 and not _ok(ni / tal.axes, 0.05, tal.axes, False):
             problems.append(f"{t} absent but identified on {ni} of {tal.axes} axes")
