@@ -10,7 +10,7 @@ scipy on arrays in SI units.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -183,7 +183,7 @@ class _Fitter:
                     cand = mix
             if d_new > best_d:
                 break
-            conv = best_d - d_new < 1e-9 * max(1.0, abs(d_new))
+            conv = best_d - d_new < 1e-8 * max(1.0, abs(d_new))
             best, best_d = cand, d_new
             w_model = np.maximum(self.phi @ best, 1e-300)
             if conv:
@@ -197,6 +197,46 @@ class _Fitter:
         start = c_hat.copy()
         start[j] = v
         return self.fit({j: v}, start=start, free=free)
+
+
+def _crossing(excess: Callable[[float], float], thr: float, r_hat: float, r0: float,
+              floor: float | None) -> float | None:
+    """The r = sqrt(c_j) on r0's side of r_hat where ``excess(r^2)`` crosses ``thr``.
+
+    Brent on ``sqrt(excess) - sqrt(thr)``, which is nearly linear in ``r - r_hat`` near the
+    optimum (the deviance is nearly quadratic there), in a bracket from the guess r0: for the
+    lower side (``floor``: the lowest r, where the excess is known to exceed thr) it is
+    [floor, r0] or [r0, r_hat]; for the upper side (floor None) r0's distance from r_hat is
+    doubled until the excess exceeds thr. None when no bracket is found (the caller falls
+    back to a wider search)."""
+    st = math.sqrt(thr)
+
+    def h(r: float) -> float:
+        return math.sqrt(max(excess(r * r), 0.0)) - st
+
+    if r0 == r_hat:
+        return None
+    h0 = h(r0)
+    if floor is not None:
+        a, b = (r0, r_hat) if h0 >= 0.0 else (floor, r0)
+    elif h0 >= 0.0:
+        a, b = r_hat, r0
+    else:
+        d, a = r0 - r_hat, r0
+        for _ in range(40):
+            d *= 2.0
+            b = r_hat + d
+            if h(b) >= 0.0:
+                break
+            a = b
+        else:
+            return None
+    lo_r, hi_r = min(a, b), max(a, b)
+    try:
+        return float(brentq(h, lo_r, hi_r, xtol=1e-12 * max(abs(hi_r), 1e-300), rtol=1e-5,
+                            maxiter=60))
+    except ValueError:
+        return None
 
 
 def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
@@ -228,38 +268,53 @@ def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
         return e
 
     d0 = excess(0.0) if c_hat[j] > 0 else 0.0
+    r_hat = math.sqrt(max(c_hat[j], 0.0))
     out = []
+    prev: tuple[float, float, float] | None = None   # (threshold, r_lo, r_hi) found last
     for thr in thresholds:
         # lower bound
         if c_hat[j] <= 0 or d0 <= thr:
             lo = 0.0
         else:
-            try:
-                lo = brentq(lambda v, t=thr: excess(v) - t, 0.0, c_hat[j], xtol=1e-12 * c_hat[j],
-                            rtol=1e-5, maxiter=60)
-            except ValueError:
-                lo = 0.0
-        # upper bound: geometric search then Brent in log v
-        v_lo = max(c_hat[j], v_scale * 1e-10)
-        v_hi = v_lo
-        e_hi = excess(v_hi) if v_hi != c_hat[j] else 0.0
-        tries = 0
-        while e_hi <= thr and tries < 40:
-            v_lo = v_hi
-            v_hi *= 10.0 if v_hi < v_scale else 3.0
-            e_hi = excess(v_hi)
-            tries += 1
-        if e_hi <= thr:
-            hi = v_hi
-        elif v_lo >= v_hi:
-            hi = v_hi
+            # near the bound the excess is about quadratic in r = sqrt(c_j): start from the
+            # last threshold's bound scaled by sqrt(thr / thr_last), else from r_hat / 2
+            r0 = (r_hat - (r_hat - prev[1]) * math.sqrt(thr / prev[0])
+                  if prev is not None and prev[1] < r_hat else 0.5 * r_hat)
+            r = _crossing(excess, thr, r_hat, max(r0, 0.0), 0.0)
+            lo = 0.0 if r is None else r * r
+        # upper bound: from the last threshold's bound or the mirror of the lower one; where
+        # neither exists, a geometric search then Brent in log v
+        r_lo = math.sqrt(lo)
+        r = None
+        if prev is not None and prev[2] > r_hat:
+            r = _crossing(excess, thr, r_hat,
+                          r_hat + (prev[2] - r_hat) * math.sqrt(thr / prev[0]), None)
+        elif c_hat[j] > 0 and lo > 0:
+            r = _crossing(excess, thr, r_hat, 2.0 * r_hat - r_lo, None)
+        if r is not None:
+            hi = r * r
         else:
-            try:
-                lv = brentq(lambda u, t=thr: excess(math.exp(u)) - t, math.log(v_lo),
-                            math.log(v_hi), xtol=1e-5, maxiter=60)
-                hi = math.exp(lv)
-            except ValueError:
+            v_lo = max(c_hat[j], v_scale * 1e-10)
+            v_hi = v_lo
+            e_hi = excess(v_hi) if v_hi != c_hat[j] else 0.0
+            tries = 0
+            while e_hi <= thr and tries < 40:
+                v_lo = v_hi
+                v_hi *= 10.0 if v_hi < v_scale else 3.0
+                e_hi = excess(v_hi)
+                tries += 1
+            if e_hi <= thr:
                 hi = v_hi
+            elif v_lo >= v_hi:
+                hi = v_hi
+            else:
+                try:
+                    lv = brentq(lambda u, t=thr: excess(math.exp(u)) - t, math.log(v_lo),
+                                math.log(v_hi), xtol=1e-5, maxiter=60)
+                    hi = math.exp(lv)
+                except ValueError:
+                    hi = v_hi
+        prev = (thr, math.sqrt(lo), math.sqrt(hi))
         out.append((lo, hi))
     return out, d0
 
