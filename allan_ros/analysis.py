@@ -162,7 +162,9 @@ def analyze(samples: ImuSamples, config: AnalysisConfig | None = None, *,
     if progress:
         progress("fitting the noise model")
     report = build_report(results, config=config, windows=windows, input_meta=input_meta)
-    stamps = stamp_check(samples.t, next(iter(results.values())).fs)
+    fs = next(iter(results.values())).fs
+    # without a given rate, fs is the least-squares rate of these very stamps
+    stamps = stamp_check(samples.t, fs, fitted_hz=None if config.fs else fs)
     report["input"]["stamps"] = stamps
     if stamps["note"]:
         report["input"].setdefault("checks", []).append(
@@ -221,15 +223,21 @@ def analyze_columns(values: np.ndarray, t: np.ndarray, valid: np.ndarray, fs: fl
     return report
 
 
-def stamp_check(t: np.ndarray, fs_used: float) -> dict[str, Any]:
+def stamp_check(t: np.ndarray, fs_used: float, *,
+                fitted_hz: float | None = None) -> dict[str, Any]:
     """What the stamps say about the rate: the least-squares rate, the median-step rate, the
     stamps' resolution, and a note when they are rounded coarser than 1 % of a period (the
-    steps then vary by whole resolution units, and a median step would be that far off)."""
+    steps then vary by whole resolution units, and a median step would be that far off).
+
+    ``fitted_hz``: :func:`allan_ros.segments.estimate_fs` of ``t`` when the caller has it
+    already (None: computed here)."""
     tt = np.asarray(t, dtype=np.float64)
-    try:
-        fitted = estimate_fs(tt)
-    except ValueError:
-        fitted = float("nan")
+    fitted = fitted_hz
+    if fitted is None:
+        try:
+            fitted = estimate_fs(tt)
+        except ValueError:
+            fitted = float("nan")
     dt = np.diff(tt[np.isfinite(tt)])
     dt = dt[dt > 0]
     median = float(1.0 / np.median(dt)) if dt.size else float("nan")

@@ -418,19 +418,24 @@ def _analyse_imu(samples: Any, meta: RecordingMeta, opts: Options, display: str,
          "message": f"{why}: the {sensor} is not provided (sensor_msgs/Imu) and left out; "
                     f"{one_sensor(samples.sensors[0])} report"}
         for sensor, why in (meta.get("not_provided") or {}).items()]
+
+    def rate() -> float | None:    # only for the messages and the --tau-max grid check
+        try:
+            return float(cfg.fs) if cfg.fs else estimate_rate(samples.t)
+        except ValueError:
+            return None
+
     try:
-        fs = float(cfg.fs) if cfg.fs else estimate_rate(samples.t)
-    except ValueError:
-        fs = None
-    try:
-        if opts.tau_max and fs and opts.taus == "all":   # the grid --tau-max asks for
+        fs = rate() if opts.tau_max and opts.taus == "all" else None
+        if fs:   # the grid --tau-max asks for
             check_grid(2 * _tau_max_m(opts, fs) + 2, "all",
                        what=f"--tau-max {opts.tau_max:g} s with --taus all at {fs:.6g} Hz")
         report = analyze(samples, cfg, input_meta=input_meta, progress=phase)
     except LimitError as exc:
         raise InputError(f"{display} {topic}: {exc}") from None
     except ValueError as exc:
-        raise AnalysisFailure(f"{display} {topic}: {exc}; {_need_text(opts, cfg, fs)}") from None
+        raise AnalysisFailure(f"{display} {topic}: {exc}; {_need_text(opts, cfg, rate())}"
+                              ) from None
     refuse(f"{display} {topic}", report["input"]["checks"])
     _check_tau_max(report, opts, cfg, display, topic)
     if meta.get("storage") == "csv" and not opts.rostopic and "kalibr" in report:

@@ -57,12 +57,13 @@ def estimate_fs(t: np.ndarray) -> float:
     out-of-order and non-finite stamps are ignored.
     """
     tt = np.asarray(t, dtype=np.float64).reshape(-1)
-    tt = tt[np.isfinite(tt)]
+    finite = np.isfinite(tt)
+    if not finite.all():
+        tt = tt[finite]
     if tt.size >= 2:
-        keep = np.empty(tt.size, dtype=bool)
-        keep[0] = True
-        keep[1:] = tt[1:] > np.maximum.accumulate(tt)[:-1]   # strictly above all before
-        tt = tt[keep]
+        keep = tt[1:] > np.maximum.accumulate(tt)[:-1]   # strictly above all before
+        if not keep.all():
+            tt = tt[np.concatenate(([True], keep))]
     dt = np.diff(tt)
     if dt.size == 0:
         raise ValueError("cannot estimate the sample rate: fewer than two increasing stamps")
@@ -70,14 +71,19 @@ def estimate_fs(t: np.ndarray) -> float:
     if dt.size < 2:
         return 1.0 / period
     x = tt - tt[0]
+    xc = x - x.mean()
+    last: np.ndarray | None = None
     for _ in range(3):
         steps = np.maximum(1.0, np.rint(dt / period))
+        if last is not None and np.array_equal(steps, last):
+            break       # the same steps give the same fit: the period is settled
+        last = steps
         k = np.concatenate(([0.0], np.cumsum(steps)))
         kc = k - k.mean()
         den = float(kc @ kc)
         if den <= 0:
             break
-        fitted = float(kc @ (x - x.mean())) / den
+        fitted = float(kc @ xc) / den
         if not (math.isfinite(fitted) and fitted > 0):
             break
         period = fitted
