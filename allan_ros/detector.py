@@ -389,17 +389,10 @@ class StaticDetector:
         prev_state, prev_stat = self._static, self._stat
         blocks, ends = self._blocks(x)
         nb = blocks.shape[0]
-        bstat = np.empty(nb)
-        bstate = np.zeros(nb, dtype=bool)
-        w = self.window
-        pos = 0
-        while pos < nb:
-            # chunks end at calibration boundaries: the scale changes only between chunks
-            take = nb - pos
-            if self.cfg.calibrated:
-                take = min(take, w - self._n % w)
-            bstate[pos:pos + take], bstat[pos:pos + take] = self._chunk(blocks[pos:pos + take])
-            pos += take
+        if nb:
+            bstate, bstat = self._run(blocks)
+        else:
+            bstate, bstat = np.zeros(0, dtype=bool), np.empty(0)
         # raw sample -> state after the last block complete at or before it
         flags = np.empty(b, dtype=bool)
         stat = np.empty(b)
@@ -414,9 +407,14 @@ class StaticDetector:
             self._stat = float(bstat[-1])
         return flags, stat
 
-    def _chunk(self, xb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """State and statistic of consecutive blocks ``xb`` (c, 6) within one calibration
-        window; updates the calibration when the chunk completes a window."""
+    def _run(self, xb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """State and statistic of consecutive blocks ``xb`` (c, 6) of a restart-free run;
+        updates the calibration at every window boundary they complete.
+
+        The window sums of all ``c`` blocks come from one sequential prefix sum (the same
+        numbers block by block or at once); the noise scale changes only at a calibration
+        boundary, so each block is tested with the scale of the windows complete before it.
+        """
         cfg = self.cfg
         c = xb.shape[0]
         w = self.window
@@ -425,41 +423,53 @@ class StaticDetector:
             self._prev = np.zeros(6)
             self._hist = np.zeros((1, 18))
         assert self._hist is not None
-        d = xb - self._ref
-        q = np.empty((c + 1, 18))
-        q[0] = self._hist[-1]
-        q[1:, 0:6] = d
-        q[1:, 6:12] = d * d
-        step = np.diff(np.concatenate((self._prev[None, :], d)), axis=0)
-        q[1:, 12:18] = step * step
-        self._prev = d[-1].copy()
-        pnew = np.cumsum(q, axis=0)  # sequential: bit-identical however the stream is cut
+        d = (xb - self._ref).T                  # (6, c): the prefix sums run along rows
+        q = np.empty((18, c + 1))
+        q[:, 0] = self._hist[-1]
+        q[0:6, 1:] = d
+        q[6:12, 1:] = d * d
+        step = np.diff(np.concatenate((self._prev[:, None], d), axis=1), axis=1)
+        q[12:18, 1:] = step * step
+        self._prev = d[:, -1].copy()
+        pnew = np.cumsum(q, axis=1)  # sequential: bit-identical however the stream is cut
         h = self._hist.shape[0]
-        pall = np.concatenate((self._hist, pnew[1:]))
+        pall = np.concatenate((self._hist.T, pnew[:, 1:]), axis=1)   # (18, h + c)
         i = np.arange(c)
-        hi_idx = h + i
-        lo_idx = np.maximum(hi_idx - w, 0)
-        ok = (self._n + i + 1) >= w
-        s = pall[hi_idx] - pall[lo_idx]
+        lo_idx = np.maximum(h + i - w, 0)
+        count = self._n + i + 1                 # blocks of the run up to each one
+        ok = count >= w
+        s = np.ascontiguousarray((pnew[:, 1:] - pall[:, lo_idx]).T)
         s1 = s[:, 0:6]
         dev = s[:, 6:12] - s1 * s1 / w          # W x (population variance) per axis
         term = dev.copy()
         if cfg.gyro_mode == "raw":
             r = self._ref[0:3]
             term[:, 0:3] = s[:, 6:9] + 2.0 * s1[:, 0:3] * r + w * r * r
-        sig2 = self._sig2
+        # the noise scale of each block: that after the calibration windows closed before it
+        ends = np.flatnonzero(count % w == 0) if cfg.calibrated else np.zeros(0, np.int64)
+        # each block in ends closes a calibration window: W - 1 differences inside it
+        inner = (pall[12:18, h + ends] - pall[12:18, h + ends - w + 1]).T
+        before = self._sig2.copy()          # _calibrate updates the scale in place
+        scales = np.concatenate((before[None, :],
+                                 self._calibrate(dev[ends] / (w - 1), inner / (w - 1))))
+        sig2 = scales[np.searchsorted(ends, i, side="left")]
+        stat = np.full(c, np.inf)
         use = np.isfinite(sig2) & (sig2 > 0)
-        if use.any():
-            tot = (np.maximum(term[:, use], 0.0) / sig2[use]).sum(axis=1)
+        code = use @ (1 << np.arange(6))
+        cuts = np.flatnonzero(np.diff(code)) + 1
+        for g0, g1 in zip([0, *cuts.tolist()], [*cuts.tolist(), c]):
+            u = use[g0]
+            if not u.any():
+                continue
+            sg = sig2[g0:g1]
+            tot = (np.maximum(term[g0:g1][:, u], 0.0) / sg[:, u]).sum(axis=1)
             if cfg.accel_mode == "gravity":
-                mean = self._ref[None, 3:6] + s1[:, 3:6] / w
+                mean = self._ref[None, 3:6] + s1[g0:g1, 3:6] / w
                 mag = np.sqrt((mean * mean).sum(axis=1))
-                sa2 = sig2[3:6][use[3:6]]
-                if sa2.size:
-                    tot = tot + w * (mag - cfg.gravity) ** 2 / float(sa2.mean())
-            stat = np.where(ok, tot / w, np.inf)
-        else:
-            stat = np.full(c, np.inf)
+                if u[3:6].any():
+                    sa2 = sg[:, 3:6][:, u[3:6]].mean(axis=1)
+                    tot = tot + w * (mag - cfg.gravity) ** 2 / sa2
+            stat[g0:g1] = np.where(ok[g0:g1], tot / w, np.inf)
         # hysteresis, vectorised: the last decisive event (exit / enter) wins
         event = np.where(stat > cfg.threshold, 0, np.where(stat < self._enter, 1, -1))
         last = np.maximum.accumulate(np.where(event >= 0, i, -1))
@@ -468,34 +478,40 @@ class StaticDetector:
         self._static = bool(flags[-1])
         self._n += c
         keep = min(self._n + 1, w + 1)
-        if cfg.calibrated and self._n % w == 0:
-            # the last block closes a calibration window: W - 1 differences inside it
-            inner = pall[-1, 12:18] - pall[-w, 12:18]
-            self._calibrate(dev[-1] / (w - 1), inner / (w - 1))
-        self._hist = pall[-keep:].copy()
+        self._hist = np.ascontiguousarray(pall[:, -keep:].T)
         return flags, stat
 
-    def _calibrate(self, var: np.ndarray, msd: np.ndarray) -> None:
-        """Enter one window's per-axis variance ``var`` (mean squared successive difference
-        ``msd``) into the noise scale, if the window looks like noise."""
+    def _calibrate(self, var: np.ndarray, msd: np.ndarray) -> np.ndarray:
+        """Enter windows' per-axis variances ``var`` (k, 6) (mean squared successive
+        differences ``msd``), in order, into the noise scale, each if it looks like noise;
+        returns the scale ``sigma^2`` in effect after each window (k, 6)."""
         var = np.maximum(var, 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(var > 0, 2.0 * var / msd, 1.0)
-        if not np.all(ratio <= CAL_MAX_RATIO):
-            return
+        noise = np.all(ratio <= CAL_MAX_RATIO, axis=1).tolist()
         with np.errstate(divide="ignore"):
             pos = np.floor((np.log10(var) - _H_LO) / _H_STEP) + 1
-        bins = np.clip(np.where(var > 0, pos, 0), 0, _H_BINS - 1).astype(np.int64)
-        for j, b in enumerate(bins.tolist()):
-            self._cum[j, b:] += 1
-        self._n_cal += 1
-        target = CAL_QUANTILE * self._n_cal
-        # the number of bins whose cumulative count is below target (non-decreasing counts)
-        idx = np.array([np.searchsorted(row, target) for row in self._cum], dtype=np.int64)
-        level = np.where(idx > 0, 10.0 ** (_H_LO + (idx - 0.5) * _H_STEP), 0.0)
-        sig2 = level / self._cal_norm
+        bins = np.clip(np.where(var > 0, pos, 0), 0, _H_BINS - 1).astype(np.int64).tolist()
+        out = np.empty(var.shape)
         cfg = self.cfg
-        if cfg.gyro_sigma is None:
-            self._sig2[0:3] = sig2[0:3]
-        if cfg.accel_sigma is None:
-            self._sig2[3:6] = sig2[3:6]
+        last = None
+        for k, row in enumerate(bins):
+            if noise[k]:
+                for j, b in enumerate(row):
+                    self._cum[j, b:] += 1
+                self._n_cal += 1
+                # the number of bins whose cumulative count is below the target
+                # (non-decreasing counts); whole counts: below q * n is below its ceiling
+                target = math.ceil(CAL_QUANTILE * self._n_cal)
+                idx = [int(np.searchsorted(r, target)) for r in self._cum]
+                if idx != last:             # the same bins give the same scale
+                    last = idx
+                    ix = np.array(idx, dtype=np.int64)
+                    level = np.where(ix > 0, 10.0 ** (_H_LO + (ix - 0.5) * _H_STEP), 0.0)
+                    sig2 = level / self._cal_norm
+                    if cfg.gyro_sigma is None:
+                        self._sig2[0:3] = sig2[0:3]
+                    if cfg.accel_sigma is None:
+                        self._sig2[3:6] = sig2[3:6]
+            out[k] = self._sig2
+        return out
