@@ -658,7 +658,6 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0) if isinstance(exc.code, int) else EXIT_USAGE
 
     from allan_ros.checks import out_conflict
-    from allan_ros.plot import MISSING_MATPLOTLIB
     from allan_ros.report import atomic_write_text, report_json, safe_join
 
     bad_out = out_conflict(args.out, args.inputs)
@@ -687,6 +686,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = [r for o in outcomes for r in o.rows]
     code = max((o.code for o in outcomes), default=EXIT_OK)
     if any(o.missing_plot for o in outcomes):
+        from allan_ros.plot import MISSING_MATPLOTLIB
+
         _err(MISSING_MATPLOTLIB)
     try:
         atomic_write_text(safe_join(out_root, "summary.csv"), summary_csv(rows))

@@ -180,19 +180,18 @@ def read_input(path: Path, opts: Options, progress: Any | None
         InputError,
         list_topics,
         read_bag,
-        read_csv,
         sniff,
     )
     from allan_ros.io.common import RecordingMeta
 
     kind = sniff(path)
     if kind == "csv":
+        from allan_ros.io.csv_reader import SENSOR_COLUMNS, read_csv
+
         data = read_csv(path, columns=opts.columns, delimiter=opts.delimiter, rate_hz=opts.rate,
                         gyro_unit=opts.gyro_unit or "rad/s",
                         accel_unit=opts.accel_unit or "m/s^2",
                         time_unit=opts.time_unit)
-        from allan_ros.io.csv_reader import SENSOR_COLUMNS
-
         stray = [c for sensor, cols in SENSOR_COLUMNS.items() if sensor not in data.imu_sensors
                  for c in cols if c in data.names]    # axes of a sensor that lacks some
         if not data.imu_sensors or stray:
@@ -258,6 +257,8 @@ def only_sensor(samples: Any, opts: Options, where: str) -> Any:
 
 def unit_scales(opts: Options) -> tuple[float, float]:
     """Factors to rad/s and m/s^2 of ``--gyro-unit`` / ``--accel-unit`` (the CSV reader's)."""
+    if not (opts.gyro_unit or opts.accel_unit):
+        return 1.0, 1.0                  # SI already: a bag's run needs no CSV reader
     from allan_ros.io.csv_reader import ACCEL_UNITS, GYRO_UNITS
 
     return GYRO_UNITS[opts.gyro_unit or "rad/s"], ACCEL_UNITS[opts.accel_unit or "m/s^2"]

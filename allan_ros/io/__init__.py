@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from allan_ros.io.common import (
     ALL_IMU_TOPICS,
@@ -44,8 +45,20 @@ from allan_ros.io.common import (
     stamps_to_seconds,
     timing_report,
 )
-from allan_ros.io.csv_reader import CsvData, read_csv
 from allan_ros.samples import ImuSamples
+
+if TYPE_CHECKING:
+    from allan_ros.io.csv_reader import CsvData, read_csv
+
+
+def __getattr__(name: str) -> Any:
+    """``CsvData`` and ``read_csv``, imported on first use (a bag's run needs no CSV reader)."""
+    if name in ("CsvData", "read_csv"):
+        from allan_ros.io import csv_reader
+
+        return getattr(csv_reader, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 # ---------------------------------------------------------------------------------------------
 # dispatch
