@@ -81,6 +81,9 @@ CAL_QUANTILE = 0.25
 CAL_MAX_RATIO = 8.0
 # log10(variance) histogram of the calibration windows: bin 0 holds zero variances.
 _H_LO, _H_STEP, _H_BINS = -40.0, 0.01, 8000
+# Blocks tested at a time (arrays of 18 x 4096 floats: a fresh 20 MB array per pass over
+# 150 k blocks cost more in page faults than the pass).
+_RUN_BLOCKS = 4096
 
 
 def block_factor(fs: float) -> int:
@@ -389,10 +392,11 @@ class StaticDetector:
         prev_state, prev_stat = self._static, self._stat
         blocks, ends = self._blocks(x)
         nb = blocks.shape[0]
-        if nb:
-            bstate, bstat = self._run(blocks)
-        else:
-            bstate, bstat = np.zeros(0, dtype=bool), np.empty(0)
+        bstat = np.empty(nb)
+        bstate = np.zeros(nb, dtype=bool)
+        for pos in range(0, nb, _RUN_BLOCKS):    # pieces that stay in the cache
+            stop = min(pos + _RUN_BLOCKS, nb)
+            bstate[pos:stop], bstat[pos:stop] = self._run(blocks[pos:stop])
         # raw sample -> state after the last block complete at or before it
         flags = np.empty(b, dtype=bool)
         stat = np.empty(b)
