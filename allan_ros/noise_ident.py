@@ -433,10 +433,10 @@ _NOISE_ID_MAX = 1 << 20   # at most this many decimated points enter the noise i
 # --------------------------------------------------------------------------------------------
 def _lag1_acf(z: np.ndarray) -> float:
     zc = z - np.mean(z)
-    den = float(np.dot(zc, zc))
+    den = float(_dot(zc, zc))
     if not den > 0.0:
         return math.nan
-    return float(np.dot(zc[:-1], zc[1:])) / den
+    return float(_dot(zc[:-1], zc[1:])) / den
 
 
 def _detrend_quadratic(z: np.ndarray) -> np.ndarray:
@@ -446,12 +446,12 @@ def _detrend_quadratic(z: np.ndarray) -> np.ndarray:
     p2 = t * t
     p2 -= p2.mean()                      # 1, t, p2 are orthogonal on the symmetric grid
     r = z - z.mean()
-    tt = float(np.dot(t, t))
+    tt = float(_dot(t, t))
     if tt > 0:
-        r -= (float(np.dot(r, t)) / tt) * t
-    pp = float(np.dot(p2, p2))
+        r -= (float(_dot(r, t)) / tt) * t
+    pp = float(_dot(p2, p2))
     if pp > 0:
-        r -= (float(np.dot(r, p2)) / pp) * p2
+        r -= (float(_dot(r, p2)) / pp) * p2
     return r
 
 

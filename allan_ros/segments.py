@@ -80,10 +80,11 @@ def estimate_fs(t: np.ndarray) -> float:
         last = steps
         k = np.concatenate(([0.0], np.cumsum(steps)))
         kc = k - k.mean()
-        den = float(kc @ kc)
+        # einsum, not BLAS: a threaded BLAS dot's last bits depend on the core count
+        den = float(np.einsum("i,i->", kc, kc))
         if den <= 0:
             break
-        fitted = float(kc @ xc) / den
+        fitted = float(np.einsum("i,i->", kc, xc)) / den
         if not (math.isfinite(fitted) and fitted > 0):
             break
         period = fitted

@@ -499,3 +499,23 @@ def test_report_warns_about_rounded_stamps() -> None:
     exact = analyze(ImuSamples(np.arange(n) / 100.0, gyro, accel))
     assert not exact["input"]["stamps"]["rounded"]
     assert not any(c["check"] == "rounded_stamps" for c in exact["input"].get("checks", []))
+
+
+def test_rate_fit_and_identification_do_not_depend_on_the_blas_thread_count() -> None:
+    """Same stamps, same bits on any machine: a threaded BLAS dot product splits its sum by
+    the thread count, so the rate (and every number after it in report.json) used to differ
+    in its last digits between one and two OpenBLAS threads."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np; from allan_ros.segments import estimate_fs; "
+            "from allan_ros.noise_ident import _lag1_acf; r = np.random.default_rng(1); "
+            "t = np.cumsum(np.full(300_000, 0.005)) + r.normal(0, 1e-5, 300_000); "
+            "print(repr(estimate_fs(t)), repr(_lag1_acf(r.standard_normal(500_000))))")
+    out = set()
+    for threads in ("1", "2", "4"):
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads}
+        out.add(subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                               capture_output=True, text=True).stdout)
+    assert len(out) == 1, out
