@@ -114,13 +114,14 @@ class GMProfile:
             cols.append(self.after)
         return _Fitter(self.t, self.a, self.nu, np.hstack(cols))
 
-    def at(self, p: float) -> tuple[float, np.ndarray, _Fitter]:
-        """``(deviance, c, fitter)`` of the fit with the varying column at ``p``."""
+    def at(self, p: float, start: np.ndarray | None = None) -> tuple[float, np.ndarray, _Fitter]:
+        """``(deviance, c, fitter)`` of the fit with the varying column at ``p`` (from
+        ``start``, default :attr:`start`, when not done yet)."""
         key = float(p)
         hit = self.cache.get(key)
         if hit is None:
             f = self.fitter(key)
-            c, d = f.fit(start=self.start, free=self.free)
+            c, d = f.fit(start=self.start if start is None else start, free=self.free)
             hit = self.cache[key] = (d, c, f)
         return hit
 
@@ -147,7 +148,11 @@ def gm_search(prof: GMProfile, t_range: tuple[float, float],
     lo, hi = t_range
     n = max(4, int(math.ceil(per_decade * math.log10(hi / lo))) + 1)
     grid = np.geomspace(lo, hi, n)
-    ds = [prof.at(x)[0] for x in grid]
+    ds = []
+    prev = None
+    for x in grid:          # each point from its neighbour's solution: fewer IRLS steps
+        d, prev, _ = prof.at(x, prev)
+        ds.append(d)
     i = int(np.argmin(ds))
     a, b = math.log(grid[max(i - 1, 0)]), math.log(grid[min(i + 1, n - 1)])
     if b > a:
