@@ -40,7 +40,8 @@ def record_advice(t: np.ndarray, c_hat: np.ndarray, terms: dict[str, Term],
         return out
     n0 = int(n_samples)
     duration = n0 / fs
-    per_ln = (t.size - 1) / max(math.log(t[-1] / t[0]), 1e-12)
+    # the present grid's density, at most 10 points per decade (a projection needs no more)
+    per_ln = min((t.size - 1) / max(math.log(t[-1] / t[0]), 1e-12), 10.0 / math.log(10.0))
     # the present grid's density continued to 1e4 times the longest tau: a record s times
     # longer uses its first points up to s t[-1] (one unbounded-record covariance model for
     # every s; the record length enters through the terms per point)

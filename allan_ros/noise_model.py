@@ -374,10 +374,13 @@ def _check_sensor(sensor: str) -> str:
 
 
 #: At most this many curve points enter the fit (its error model is a k x k correlation
-#: matrix): denser curves (``taus='all'``: every m) are thinned to the points nearest a
-#: log-uniform grid, ~70 per decade on a 1-hour record at 400 Hz, which is far denser than
-#: the correlation length of overlapping Allan estimates; read-offs use the whole curve.
-FIT_MAX_POINTS = 400
+#: matrix whose kernels cost k^2 lag sums, avar_cov): denser curves (``taus='all'``: every
+#: m, or 100 per decade) are thinned to the points nearest a log-uniform grid, ~20 per
+#: decade on a 1-hour record at 400 Hz (every m below ~20 is kept); neighbours that close are
+#: correlated at 0.977 (white rate) to 0.996 (rate random walk), so more points add next to
+#: no information to the fit (400 points took 8 s and 0.7 GB for the kernels); read-offs use
+#: the whole curve.
+FIT_MAX_POINTS = 120
 
 
 def _log_thin(t: np.ndarray, k: int) -> np.ndarray:
