@@ -55,7 +55,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["AvarCovariance", "covariance_model"]
+__all__ = ["AvarCovariance", "covariance_model", "edf_of"]
 
 _W = (1.0, -2.0, 1.0)
 _ST = tuple((s, t, _W[s] * _W[t]) for s in range(3) for t in range(3))
@@ -161,8 +161,7 @@ class _Grid:
         m1, m2 = self.m[self.iu[0]], self.m[self.iu[1]]
         self.m1, self.m2 = m1[:, None], m2[:, None]
         self.span = 2.0 * (m1 + m2)
-        self.reach = 5.0 * self.span + 2.0 * np.maximum(m1, m2)  # |lag| of the last node
-        self.lag, self.wt = _nodes(m1, m2, self.tails(self.span))
+        self.lag, self.wt = _nodes(m1, m2, self.tails())
         self.c = {kd: _cross(kd, self.lag, self.m1, self.m2, self.tau0) for kd in _SMOOTH}
         # the quantization kernel is a delta: c at the nine breakpoint lags only
         dl = _breakpoints(m1, m2).astype(np.float64)
@@ -175,13 +174,15 @@ class _Grid:
         self.gm: OrderedDict[float, tuple[np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, np.ndarray], np.ndarray]] = OrderedDict()
 
-    @staticmethod
-    def tails(span: np.ndarray, gm_reach: float | None = None) -> tuple[np.ndarray, ...]:
-        """Tail extents [lags] beyond the support: four spans (flicker), or ten correlation
-        times ``gm_reach`` (Gauss-Markov)."""
-        if gm_reach is None:
+    def tails(self, corr_time: float | None = None,
+              pairs: np.ndarray | slice = slice(None)) -> tuple[np.ndarray, ...]:
+        """Tail extents [lags] beyond the support of the ``pairs``: four spans (flicker), or
+        ten correlation times ``corr_time`` [s] (Gauss-Markov)."""
+        span = self.span[pairs]
+        if corr_time is None:
             return (span, 4.0 * span)
-        return (np.minimum(gm_reach, span), np.full(span.shape, gm_reach))
+        e = 10.0 * corr_time * self.fs
+        return (np.minimum(e, span), np.full(span.shape, e))
 
     def gm_cross(self, corr_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                   dict[str, np.ndarray], np.ndarray]:
@@ -192,8 +193,7 @@ class _Grid:
         if hit is not None:
             self.gm.move_to_end(key)
             return hit
-        e = 10.0 * key * self.fs
-        lag, wt = _nodes(self.m1[:, 0], self.m2[:, 0], self.tails(self.span, e))
+        lag, wt = _nodes(self.m1[:, 0], self.m2[:, 0], self.tails(key))
         cg = _cross("gm", lag, self.m1, self.m2, self.tau0, key)
         other = {kd: _cross(kd, lag, self.m1, self.m2, self.tau0) for kd in _SMOOTH}
         cgd = _cross("gm", self.dl, self.m1, self.m2, self.tau0, key)
@@ -230,11 +230,7 @@ class AvarCovariance:
             self.n_terms = np.maximum(nx - 2.0 * g.m, 1.0)
         dw = _pairs(self._n1, self._n2, g.dl) / g.mult
         self._dw = dw
-        self._unit: dict[tuple[str, str], np.ndarray] = {}
-        sums = self._smooth_sums(g.lag, g.wt, g.c, g.reach, None)
-        for i, ka in enumerate(_SMOOTH):
-            for kb in _SMOOTH[i:]:
-                self._unit[(ka, kb)] = sums[(ka, kb)]
+        self._unit = self._smooth_sums(g.lag, g.wt, g.c, None)
         self._unit[("quantization", "quantization")] = (dw * g.cq * g.cq).sum(axis=1)
         for ka in _SMOOTH:
             self._unit[("quantization", ka)] = (dw * g.cq * g.cd[ka]).sum(axis=1)
@@ -246,13 +242,9 @@ class AvarCovariance:
         hit = self._gm.get(key)
         if hit is not None:
             return hit
-        g = self._g
-        lag, wt, cg, other, cgd = g.gm_cross(key)
-        e = 10.0 * key * self.fs
-        sums = self._smooth_sums(lag, wt, {**other, "gm": cg}, 5.0 * e + g.span, e)
-        out = {("gm", "gm"): sums[("gm", "gm")]}
-        for kd in _SMOOTH:
-            out[(kd, "gm")] = sums[(kd, "gm")]
+        lag, wt, cg, other, cgd = self._g.gm_cross(key)
+        sums = self._smooth_sums(lag, wt, {**other, "gm": cg}, key)
+        out = {pair: v for pair, v in sums.items() if "gm" in pair}
         out[("quantization", "gm")] = (self._dw * self._g.cq * cgd).sum(axis=1)
         if len(self._gm) > 8:
             self._gm.clear()
@@ -260,11 +252,11 @@ class AvarCovariance:
         return out
 
     def _smooth_sums(self, lag: np.ndarray, wt: np.ndarray, c: dict[str, np.ndarray],
-                     reach: np.ndarray, gm_reach: float | None
-                     ) -> dict[tuple[str, str], np.ndarray]:
+                     corr_time: float | None) -> dict[tuple[str, str], np.ndarray]:
         """``sum_l cnt(l) c_a(l) c_b(l)`` per pair for every pair of kernels in ``c`` (the
-        first of the two in _SMOOTH order, 'gm' last). Pairs whose nodes reach past the
-        record's ends (the count's zeros) are summed again with those ends as breakpoints."""
+        first of the two in _SMOOTH order, 'gm' last) at the nodes ``lag``, ``wt`` of
+        :meth:`_Grid.tails` ``(corr_time)``. Pairs whose nodes reach past the record's ends
+        (the count's zeros) are summed again with those ends as breakpoints."""
         g = self._g
         kinds = [kd for kd in (*_SMOOTH, "gm") if kd in c]
         w = wt * _pairs(self._n1, self._n2, lag)
@@ -275,26 +267,29 @@ class AvarCovariance:
         if self._n1 is None or self._n2 is None:
             return out
         n1, n2 = self._n1[:, 0], self._n2[:, 0]
-        near = np.flatnonzero(np.broadcast_to(reach, n1.shape) >= np.minimum(n1, n2))
+        # the nodes run from -2 m2 - tail to 2 m1 + tail
+        reach = np.maximum.reduce(g.tails(corr_time)) + 2.0 * np.maximum(g.m1[:, 0],
+                                                                        g.m2[:, 0])
+        near = np.flatnonzero(reach >= np.minimum(n1, n2))
         if near.size:
             m1, m2 = g.m1[near], g.m2[near]
-            corr_time = None if gm_reach is None else gm_reach / (10.0 * self.fs)
-            lag2, wt2 = _nodes(m1[:, 0], m2[:, 0], g.tails(g.span[near], gm_reach),
+            lag2, wt2 = _nodes(m1[:, 0], m2[:, 0], g.tails(corr_time, near),
                                (-n1[near], n2[near]))
             w2 = wt2 * _pairs(n1[near, None], n2[near, None], lag2)
-            c2 = {kd: _cross(kd, lag2, m1, m2, g.tau0, 1.0 if corr_time is None else corr_time)
-                  for kd in kinds}
+            c2 = {kd: _cross(kd, lag2, m1, m2, g.tau0, corr_time or 1.0) for kd in kinds}
             for i, ka in enumerate(kinds):
                 for kb in kinds[i:]:
                     out[(ka, kb)][near] = (w2 * c2[ka] * c2[kb]).sum(axis=1)
         return out
 
     # -------------------------------------------------------------------- moments
-    def _s(self, coeffs: Coeffs, extras: Sequence[tuple[str, int, float]]
-           ) -> np.ndarray:
-        """``S`` (k, k) of the model ``coeffs`` (the fit's columns: Q^2, N^2, B^2, K^2, R^2,
-        then the ``extras`` columns: ``(kind, column, parameter)``, kind 'gm' (sigma^2 at
-        T = parameter) or 'sine' (deterministic))."""
+    def second_moments(self, coeffs: Coeffs,
+                       extras: Sequence[tuple[str, int, float]] = ()) -> np.ndarray:
+        """``S`` (k, k) [unit^4 s^4] of the model ``coeffs`` (the fit's columns: Q^2, N^2,
+        B^2, K^2, R^2, then the ``extras`` columns: ``(kind, column, parameter)``, kind 'gm'
+        (sigma^2 at T = parameter) or 'sine' (deterministic)): ``Cov(a_i, a_j) = S_ij /
+        (2 tau_i^2 tau_j^2 n_i n_j)`` (module docstring); on an unbounded record (no
+        ``n_samples``) ``S / n`` per term."""
         theta: dict[str, float] = {}
         for kd, v in zip(COLUMN_KINDS, coeffs[:5]):
             if kd is not None and v > 0:
@@ -316,16 +311,10 @@ class AvarCovariance:
         out.T[self._g.iu] = s
         return out
 
-    def second_moments(self, coeffs: Coeffs,
-                       extras: Sequence[tuple[str, int, float]] = ()) -> np.ndarray:
-        """``S`` (k, k) [unit^4 s^4] (module docstring): ``Cov(a_i, a_j) = S_ij / (2 tau_i^2
-        tau_j^2 n_i n_j)``; on an unbounded record (no ``n_samples``) ``S / n`` per term."""
-        return self._s(coeffs, extras)
-
     def correlation(self, coeffs: Coeffs,
                     extras: Sequence[tuple[str, int, float]] = ()) -> np.ndarray:
         """Correlation matrix (k, k) of the AVAR estimates under the model ``coeffs``."""
-        s = self._s(coeffs, extras)
+        s = self.second_moments(coeffs, extras)
         d = np.sqrt(np.maximum(np.diag(s), 1e-300))
         corr = s / d[:, None] / d[None, :]
         np.fill_diagonal(corr, 1.0)
@@ -337,22 +326,29 @@ class AvarCovariance:
         ``n_samples``)."""
         if self.n_terms is None:
             raise ValueError("the variance needs the record length (n_samples)")
-        s = np.diag(self._s(coeffs, extras))
+        s = np.diag(self.second_moments(coeffs, extras))
         return s / (2.0 * self.tau**4 * self.n_terms**2)
 
     def edf(self, coeffs: Coeffs, model_avar: np.ndarray,
             extras: Sequence[tuple[str, int, float]] = ()) -> np.ndarray:
-        """Equivalent degrees of freedom ``2 AVAR^2 / Var`` of each point, at most its number
-        of terms (the most a mean of squared Gaussians can have, reached by independent
-        ones; also where the model's share there is deterministic: a ramp, a sinusoid)."""
-        var = self.variance(coeffs, extras)
-        a = np.asarray(model_avar, dtype=np.float64)
-        n = self.n_terms
-        if n is None:
+        """Equivalent degrees of freedom of each point (:func:`edf_of`)."""
+        if self.n_terms is None:
             raise ValueError("the EDF needs the record length (n_samples)")
-        with np.errstate(divide="ignore", over="ignore"):
-            nu = np.where(var > 0, 2.0 * a * a / np.where(var > 0, var, 1.0), n)
-        return np.minimum(nu, n)
+        return edf_of(np.diag(self.second_moments(coeffs, extras)), self.tau, self.n_terms,
+                      model_avar)
+
+
+def edf_of(s_diag: np.ndarray, tau: np.ndarray, n_terms: np.ndarray,
+           model_avar: np.ndarray) -> np.ndarray:
+    """``2 AVAR^2 / Var`` with ``Var = S_ii / (2 tau^4 n^2)`` (``s_diag`` the diagonal of
+    ``S`` for a record of ``n_terms`` terms per point), at most the number of terms (the most
+    a mean of squared Gaussians can have, reached by independent ones; also where the
+    model's share there is deterministic: a ramp, a sinusoid)."""
+    a = np.asarray(model_avar, dtype=np.float64)
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        nu = np.where(s_diag > 0, 4.0 * a * a * tau**4 * n_terms**2
+                      / np.where(s_diag > 0, s_diag, 1.0), n_terms)
+    return np.minimum(nu, n_terms)
 
 
 _GRIDS: OrderedDict[tuple[bytes, float], _Grid] = OrderedDict()

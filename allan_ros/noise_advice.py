@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.optimize import brentq
 
-from allan_ros.avar_cov import covariance_model
+from allan_ros.avar_cov import covariance_model, edf_of
 from allan_ros.noise_fit import TERMS, _basis, _sandwich_sd
 
 if TYPE_CHECKING:
@@ -66,10 +66,9 @@ def record_advice(t: np.ndarray, c_hat: np.ndarray, terms: dict[str, Term],
             mod = phi @ c
             sub = s_all[:npts, :npts]
             d = np.sqrt(np.maximum(np.diag(sub), 1e-300))
-            # Var of a point = S_ii / (2 tau^4 n_i^2) with S ~ n_i S_unbounded
+            # a record of n_i terms per point has S ~ n_i S_unbounded
             terms_i = np.maximum(n0 * s + 1.0 - 2.0 * ext.m[:npts], 1.0)
-            with np.errstate(over="ignore"):
-                nu = np.minimum(4.0 * mod**2 * tt[:npts]**4 * terms_i / (d * d), terms_i)
+            nu = edf_of(terms_i * d * d, tt[:npts], terms_i, mod)
             g = phi * (np.sqrt(nu / 2.0) / mod)[:, None]
             sd = _sandwich_sd(g, sub / d[:, None] / d[None, :], cols)[k]
             return float(sd / (2.0 * c[cols[k]]))

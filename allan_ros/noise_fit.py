@@ -314,7 +314,7 @@ def _profile_bounds(fitter: _Fitter, j: int, c_hat: np.ndarray, d_min: float,
                     hi = math.exp(lv)
                 except ValueError:
                     hi = v_hi
-        prev = (thr, math.sqrt(lo), math.sqrt(hi))
+        prev = (thr, r_lo, math.sqrt(hi))
         out.append((lo, hi))
     return out, d0
 

@@ -195,9 +195,10 @@ class LSM9DS1DriverNode(Node):
         self.last_error = ""
         self._errors_since_diag = 0
         self._diag_t = self._now()
-        self._diag_samples = 0
+        self._diag_samples = 0                 # published since the last status
+        self._span_samples = 0                 # of them, stamped after _stamp_ref
         self._stamp_ref: float | None = None   # newest stamp at the last status [s]
-        self._last_stamp: float | None = None  # newest stamp published [s]
+        self._last_stamp = math.nan            # newest stamp published [s]
         self._lost_ref = 0
         self._last_temp = math.nan
         period = float(self.values["read_period_s"])
@@ -257,7 +258,8 @@ class LSM9DS1DriverNode(Node):
         self._diag_samples += n
         if self._stamp_ref is None:  # the very first sample opens the first span
             self._stamp_ref = float(imu.t[0])
-            self._diag_samples -= 1
+            n -= 1
+        self._span_samples += n
         self._last_stamp = float(imu.t[-1])
 
     def _publish_mag(self, t: np.ndarray, mag: np.ndarray) -> None:
@@ -275,12 +277,11 @@ class LSM9DS1DriverNode(Node):
         now = self._now()
         # sensor time: a read that is late on a busy host does not lower the rate, samples
         # lost to an overrun (a jump in the stamps) do; delivered is per second of wall time
-        span = (self._last_stamp - self._stamp_ref
-                if self._last_stamp is not None and self._stamp_ref is not None else 0.0)
-        achieved = sensor_rate_hz(self._diag_samples, span)
+        span = 0.0 if self._stamp_ref is None else self._last_stamp - self._stamp_ref
+        achieved = sensor_rate_hz(self._span_samples, span)
         delivered = self._diag_samples / max(now - self._diag_t, 1e-9)
-        self._diag_t, self._diag_samples = now, 0
-        if self._last_stamp is not None:
+        self._diag_t, self._diag_samples, self._span_samples = now, 0, 0
+        if self._stamp_ref is not None:
             self._stamp_ref = self._last_stamp
         c = self.driver.counters.as_dict()
         lost = c["samples_lost"] + c["samples_dropped"]
