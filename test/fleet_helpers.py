@@ -102,7 +102,8 @@ def install_gate(gate: str, victim: str) -> int:
 
     real = process._analyse_imu
 
-    def gated(samples: Any, meta: Any, opts: Any, display: str, phase: Any) -> Any:
+    def gated(samples: Any, meta: Any, opts: Any, display: str, phase: Any,
+              *rest: Any) -> Any:
         if victim in display:
             Path(gate, f"running-{os.getpid()}").touch()
             deadline = time.monotonic() + 300.0
@@ -110,7 +111,7 @@ def install_gate(gate: str, victim: str) -> int:
                 if time.monotonic() > deadline:
                     raise TimeoutError("the test never opened the gate")
                 time.sleep(0.02)
-        return real(samples, meta, opts, display, phase)
+        return real(samples, meta, opts, display, phase, *rest)
 
     process._analyse_imu = gated
     return os.getpid()

@@ -13,8 +13,8 @@ from test_cli import make_samples
 
 from allan_ros.io import writers
 from allan_ros.offline.cli import main
+from allan_ros.offline.fleet_rows import row_estimates
 from allan_ros.offline.summary import BOUND_MARK, format_table, summary_row
-from allan_ros.offline.trend import row_estimates
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, str]:

@@ -133,6 +133,10 @@ def test_trend_flags_the_degrading_imu_only(fleet: Fleet, dask_run: tuple[int, s
     assert flagged == {(*fleet.degrading, "gyro_N")}, flagged
     tested = [r for r in latest if r["flag"]]
     assert len(tested) >= 2 * len(fleet.imus)  # N of both sensors for every IMU
+    # N by the live monitor's F test on the records' white-test rows
+    assert {r["test"] for r in tested if r["term"].endswith("_N")} == {"F"}
+    sick = [r for r in tested if r["flag"] == "outside"]
+    assert float(sick[0]["factor_lo95"]) > 1.0 and sick[0]["axis"] in "xyz"
     assert (tmp_path / "trend" / "trend.png").stat().st_size > 10_000
     assert "robot_3 /imu/data (gyro_N up" in stdout
 

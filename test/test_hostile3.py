@@ -559,7 +559,8 @@ def test_property_fleet_summaries(tmp_path: Path, cells: list[str], start: str) 
     every value the trend uses is a plausible one."""
     import csv
 
-    from allan_ros.offline.trend import PLAUSIBLE, TERMS
+    from allan_ros.offline.fleet_rows import PLAUSIBLE
+    from allan_ros.offline.trend import TERMS
 
     rows = [_row(r, d) for r in (1, 2) for d in range(3)]
     bad = {"input": "robot_3/2026-03-02.mcap", "topic": "/imu", "start_time": start}

@@ -8,6 +8,7 @@ Measured numbers (the long variant, README Monitoring) are printed by each test 
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -131,19 +132,38 @@ def test_null_p_values_are_uniform_where_they_can_be_counted() -> None:
         assert lo / 1.3 <= q <= hi * 1.3
 
 
+def _alarms_in(seed: int, weeks: float, baseline_h: float) -> int:
+    """False alarms of one seeded stationary run: ``weeks`` of static data past the baseline."""
+    out = run(seed, weeks * 7 * 86400 + baseline_h * 3600, _config(baseline_h))
+    return len(out.alarms)
+
+
 def test_false_alarm_rate_on_stationary_data() -> None:
-    """At the default setting (design 0.1 per week) no alarm on stationary data: the long
-    variant counts alarms over its weeks of static data and states the rate's interval."""
-    weeks = 1.0 if LONG else 1.0 / 168.0
-    alarms = 0
-    runs = 4 if LONG else 1
-    for seed in range(runs):
-        out = run(300 + seed, weeks / runs * 7 * 86400 + 3600, _config(1.0 if LONG else 0.25))
-        alarms += len(out.alarms)
+    """CI variant: one hour of stationary data past a 15 min baseline raises no alarm (at the
+    design rate of 0.1 per week an alarm here has probability 6e-4)."""
+    weeks = 1.0 / 168.0
+    alarms = _alarms_in(300, weeks, 0.25)
+    print(f"false alarms: {alarms} in {weeks * 168:.3g} h of static data")
+    assert alarms == 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not LONG, reason="long Monte Carlo: ALLAN_ROS_MONTE_CARLO=long")
+def test_false_alarm_rate_is_at_most_one_per_week_long() -> None:
+    """At the default setting (1 h baseline learnt from the data, design 0.1 per week) the
+    false-alarm rate's exact 95 % upper bound is at most 1 per week: 8 seeded runs of half a
+    week each (4 weeks of static data, so that 0 alarms bound the rate at 0.92 per week)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    runs, weeks_each = 8, 0.5
+    with ProcessPoolExecutor(max_workers=max(1, min(runs, os.cpu_count() or 1))) as pool:
+        counts = list(pool.map(_alarms_in, [300 + s for s in range(runs)],
+                               [weeks_each] * runs, [1.0] * runs))
+    alarms, weeks = sum(counts), runs * weeks_each
     lo, hi = _poisson_interval(alarms, weeks)
-    print(f"false alarms: {alarms} in {weeks:.3g} weeks of static data: rate "
-          f"{alarms / weeks:.3g}/week, 95 % interval [{lo:.3g}, {hi:.3g}]")
-    assert alarms / weeks <= 1.0
+    print(f"false alarms: {alarms} in {weeks:.3g} weeks of static data (per run {counts}): "
+          f"rate {alarms / weeks:.3g}/week, 95 % interval [{lo:.3g}, {hi:.3g}]")
+    assert hi <= 1.0
 
 
 @pytest.mark.parametrize("kind", ["white_noise", "line"])
@@ -339,3 +359,53 @@ def test_a_bag_with_two_foreign_temperature_topics_uses_neither(tmp_path: Any) -
     assert "temperature" not in report
     assert report["input"]["temperature"]["topic"] is None
     assert "none used" in report["input"]["temperature"]["note"]
+
+
+def test_a_csv_temperature_column_gives_the_bags_temperature_block(tmp_path: Any) -> None:
+    """A CSV log with a die-temperature column (in kelvin here, empty cells where the sensor
+    reads it once a second) gives the temperature block the bag of the same samples gives; a
+    row without a temperature keeps its IMU sample; kelvin is converted, an unknown unit is
+    refused by name."""
+    import json
+
+    from allan_ros.offline.cli import main
+
+    bag, (samples, temp) = _temperature_bag(tmp_path, 1800.0, {"/imu/temperature": 0})
+    assert main([str(bag), "--out", str(tmp_path / "bag"), "--no-plot"]) == 0
+    from_bag = json.loads((tmp_path / "bag" / "report.json").read_text())
+    # the temperature on the IMU rows it was read with (the reading's second), else empty
+    celsius = np.full(len(samples), np.nan)
+    rows = np.searchsorted(samples.t, temp[0])
+    celsius[rows] = temp[1]
+    csv = tmp_path / "rig.csv"
+    with csv.open("w") as f:
+        f.write("time,gyro_x,gyro_y,gyro_z,acc_x,acc_y,acc_z,die_temp [degC]\n")
+        for k in range(len(samples)):
+            cells = [repr(float(samples.t[k])), *(repr(float(v)) for v in samples.gyro[k]),
+                     *(repr(float(v)) for v in samples.accel[k]),
+                     "" if math.isnan(celsius[k]) else repr(float(celsius[k]))]
+            f.write(",".join(cells) + "\n")
+    assert main([str(csv), "--out", str(tmp_path / "csv"), "--no-plot"]) == 0
+    from_csv = json.loads((tmp_path / "csv" / "report.json").read_text())
+    assert from_csv["input"]["message_count"] == len(samples)       # no row masked
+    assert from_csv["input"]["temperature"]["topic"] == "column die_temp [degC]"
+    assert from_csv["input"]["temperature"]["messages"] == len(temp[0])
+    got, want = from_csv["temperature"], from_bag["temperature"]
+    for key in ("temperature_c", "blocks"):
+        assert [b[key] for b in got["bins"]] == [b[key] for b in want["bins"]]
+    np.testing.assert_allclose(got["bias_slope"]["value"], want["bias_slope"]["value"],
+                               rtol=1e-6)
+    from allan_ros.io.csv_reader import read_csv
+
+    head = "\n".join(csv.read_text().splitlines()[:40]) + "\n"
+    kelvin = tmp_path / "kelvin.csv"
+    kelvin.write_text(head.replace("die_temp [degC]", "temperature (K)"))
+    k_data = read_csv(kelvin)
+    c_data = read_csv(csv)
+    ok = np.isfinite(k_data.temperature)
+    assert ok.sum() >= 1 and "temp" not in k_data.names
+    np.testing.assert_allclose(k_data.temperature[ok], c_data.temperature[:len(ok)][ok] - 273.15,
+                               atol=1e-9)
+    bad = tmp_path / "bad.csv"
+    bad.write_text(head.replace("die_temp [degC]", "die_temp [mV]"))
+    assert main([str(bad), "--out", str(tmp_path / "bad"), "--no-plot"]) == 2

@@ -25,7 +25,8 @@ def _report(drift: bool) -> dict:
 
 
 def test_the_summary_says_whether_the_record_is_stationary() -> None:
-    assert SUMMARY_FIELDS[-1] == "stationarity"
+    # columns are only ever appended: stationarity follows upper_bounds
+    assert SUMMARY_FIELDS.index("stationarity") == SUMMARY_FIELDS.index("upper_bounds") + 1
     calm = summary_row(_report(False), "calm.csv", "/imu")
     assert calm["stationarity"].startswith("stationary (p ")
     assert "stationary" not in calm["status"]

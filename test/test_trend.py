@@ -19,19 +19,18 @@ import pytest
 
 from allan_ros.offline.fleet import TREND_FIELDS
 from allan_ros.offline.fleet import main as fleet_main
+from allan_ros.offline.fleet_rows import device_keys, path_date, record_date, stamp_date
 from allan_ros.offline.summary import SUMMARY_FIELDS
 from allan_ros.offline.trend import (
     TERMS,
     Estimate,
     Record,
+    White,
     build_series,
+    build_white,
     check_trends,
-    device_keys,
     flagged_imus,
-    path_date,
     pool,
-    record_date,
-    stamp_date,
 )
 
 DAY0 = dt.date(2026, 3, 1)
@@ -101,6 +100,90 @@ def test_scatter_beyond_the_intervals() -> None:
         recs = synthetic_fleet(rng, imus=30, days=6, extra=0.10)
         false += bool(flagged_imus(check_trends(build_series(recs), alpha=0.05, scatter=0.12)))
     assert false / fleets <= 0.05 + 3 * math.sqrt(0.05 * 0.95 / fleets)
+
+
+def white_fleet(rng: np.random.Generator, *, imus: int, days: int,
+                rise: dict[int, float] | None = None, extra: float = 0.0) -> list[Record]:
+    """:func:`synthetic_fleet` with white-test rows: per sensor and axis an Allan variance
+    drawn as ``sigma^2 chi2(nu) / nu`` (``nu`` 30-30000, as records of 1 min to 10 h give),
+    times a day-to-day factor ``exp(2 extra g)``; ``rise[i]`` scales IMU i's gyro N (its
+    AVAR by the square) on the last day, on one axis (y)."""
+    out = []
+    for rec in synthetic_fleet(rng, imus=imus, days=days):
+        i, d = int(rec.device.split("_")[1]), (rec.date - DAY0).days
+        white = {}
+        for sensor in ("gyro", "accel"):
+            sig2 = (1e-3 if sensor == "gyro" else 4e-3) ** 2 * (1.0 + 0.1 * i)
+            nu = 10 ** rng.uniform(1.5, 4.5, 3)
+            v = sig2 * rng.chisquare(nu) / nu * np.exp(2 * extra * rng.standard_normal(3))
+            if rise and i in rise and d == days - 1 and sensor == "gyro":
+                v[1] *= rise[i] ** 2
+            white[sensor] = White(0.08, tuple(v), tuple(nu))
+        out.append(Record(rec.device, rec.topic, rec.date, "", rec.values, white))
+    return out
+
+
+def test_white_noise_f_test_keeps_alpha_and_finds_a_rise() -> None:
+    """The monitor's F test in the fleet: under no change a check's p-value (the smallest of
+    three axes, times three) is uniform in its lower tail, Holm keeps alpha over the fleet,
+    a 10 % rise of one axis's white noise on well-measured records is found; B keeps the
+    log-space z test."""
+    rng = np.random.default_rng(20261222)
+    fleets, alpha = 200, 0.05
+    ps, any_flag = [], 0
+    for _ in range(fleets):
+        recs = white_fleet(rng, imus=30, days=5)
+        checks = check_trends(build_series(recs), alpha=alpha, white=build_white(recs))
+        assert {c.test for c in checks if c.term != "gyro_B"} == {"F"}
+        assert {c.test for c in checks if c.term == "gyro_B"} == {"z"}
+        ps.extend(c.p for c in checks if c.test == "F")
+        any_flag += bool(flagged_imus(checks))
+    p = np.asarray(ps)
+    assert p.size == fleets * 30 * 2
+    for q in (0.01, 0.05, 0.2):      # P(3 min(U1, U2, U3) < q) = 1 - (1 - q/3)^3
+        want = 1.0 - (1.0 - q / 3.0) ** 3
+        assert abs(np.mean(p < q) - want) < 4 * math.sqrt(want * (1 - want) / p.size), q
+    assert any_flag / fleets < alpha + 3 * math.sqrt(alpha * (1 - alpha) / fleets)
+    hits = 0
+    for _ in range(50):
+        recs = white_fleet(rng, imus=20, days=4, rise={3: 1.5})
+        checks = check_trends(build_series(recs), alpha=0.01, white=build_white(recs))
+        hot = [(c.device, c.term, c.direction, c.axis) for c in checks if c.flagged]
+        hits += ("robot_3", "gyro_N", "up", "y") in hot
+    assert hits >= 45     # a 1.5x factor on one axis; nu as low as 30 hides some
+
+
+def test_f_test_factor_interval_scatter_and_fallback() -> None:
+    """The factor's 95 % F interval covers the true factor; day-to-day scatter beyond the
+    EDFs flags everywhere unless --scatter states it; rows without white-test columns (an
+    older summary) or at another tau fall back to the z test."""
+    rng = np.random.default_rng(3)
+    cover = total = 0
+    for _ in range(40):
+        recs = white_fleet(rng, imus=10, days=4, rise={2: 1.2})
+        for c in check_trends(build_series(recs), white=build_white(recs)):
+            if c.device == "robot_2" and c.term == "gyro_N" and c.axis == "y":
+                total += 1
+                cover += c.interval[0] <= 1.2 <= c.interval[1]
+    assert total >= 30 and cover / total >= 0.85
+    noisy = white_fleet(rng, imus=30, days=6, extra=0.10)
+    assert len(flagged_imus(check_trends(build_series(noisy), alpha=0.01,
+                                         white=build_white(noisy)))) >= 10
+    false = 0
+    for _ in range(100):
+        recs = white_fleet(rng, imus=30, days=6, extra=0.10)
+        false += bool(flagged_imus(check_trends(build_series(recs), alpha=0.05, scatter=0.12,
+                                                white=build_white(recs))))
+    assert false / 100 <= 0.05 + 3 * math.sqrt(0.05 * 0.95 / 100)
+    recs = white_fleet(rng, imus=2, days=4)
+    old = [Record(r.device, r.topic, r.date, "", r.values,
+                  {} if r.date == DAY0 + dt.timedelta(days=3) else r.white) for r in recs]
+    assert {c.test for c in check_trends(build_series(old), white=build_white(old))} == {"z"}
+    moved = [Record(r.device, r.topic, r.date, "", r.values,
+                    {k: White(0.16, w.avar, w.edf) for k, w in r.white.items()}
+                    if r.date == DAY0 else r.white) for r in recs]
+    assert {c.test for c in check_trends(build_series(moved), white=build_white(moved))} \
+        == {"z"}
 
 
 def test_pool_and_history() -> None:

@@ -10,6 +10,9 @@ through common aliases (``time``, ``%time``, ``gyro_x``, ``angular_velocity.x``,
 Without header: 7 columns are ``t,gx,gy,gz,ax,ay,az``, 6 are ``gx..az``, anything else is
 generic (``c0, c1, ...``) without time column. A gyro-only or accel-only log (``t,gx,gy,gz``)
 is an IMU log of that one sensor (:attr:`CsvData.imu_sensors`, :meth:`CsvData.to_imu`).
+A die-temperature column (``temp``: ``temperature``, ``temp_c``, ``die_temp``, ``imu_temp`` ...)
+beside IMU columns is read apart from the data (:attr:`CsvData.temperature`, degrees Celsius; a
+``[K]`` or ``[degF]`` header unit is converted): its empty cells do not mask IMU rows.
 
 Units
 -----
@@ -70,6 +73,9 @@ for _canon, _names in {
            "linear_acceleration_y", "field.linear_acceleration.y", "accel.y"),
     "az": ("az", "accel_z", "acc_z", "accz", "a_z", "linear_acceleration.z",
            "linear_acceleration_z", "field.linear_acceleration.z", "accel.z"),
+    "temp": ("temp", "temperature", "temp_c", "temperature_c", "temp_degc", "die_temp",
+             "die_temperature", "imu_temp", "imu_temperature", "field.temperature", "t_die",
+             "temp_celsius"),
 }.items():
     for _n in _names:
         _ALIASES[_n] = _canon
@@ -100,6 +106,11 @@ class CsvData:
     units : dict of str
         Where the units not given by the caller came from (``{'gyro': 'deg/s (from the header:
         gyro_x [deg/s], ...)', 'time': 'ms (...)'}``); empty when all were given or SI.
+    temperature : ndarray, shape (n,), or None
+        The die-temperature column [degC] (NaN where empty), when the file has one beside IMU
+        columns; it is not in ``data`` and does not mask rows.
+    temperature_column : str
+        That column's header (or ``temp`` when named by ``columns``).
     """
 
     path: str
@@ -110,6 +121,8 @@ class CsvData:
     valid: np.ndarray
     header: tuple[str, ...] | None = None
     units: Mapping[str, str] = field(default_factory=dict)
+    temperature: np.ndarray | None = None
+    temperature_column: str = ""
 
     def __len__(self) -> int:
         return int(self.data.shape[0])
@@ -363,9 +376,11 @@ def read_csv(
     accel_unit = units["accel"] or "m/s^2"
     time_unit = units["time"]
 
+    if "temp" in names and not any(c in names for c in IMU_COLUMNS):
+        names = ["temperature" if n == "temp" else n for n in names]   # generic data
     usecols = [j for j, n in enumerate(names) if n not in _SKIP]
     used = [names[j] for j in usecols]
-    check_column_count(p, len([n for n in used if n != "t"]))
+    check_column_count(p, len([n for n in used if n not in ("t", "temp")]))
     table = _load_table(p, skip, delimiter, usecols, comments, ncols)
 
     t: np.ndarray | None = None
@@ -375,6 +390,14 @@ def read_csv(
                          comments)
         table = np.delete(table, k, axis=1)
         used.remove("t")
+    temperature: np.ndarray | None = None
+    temp_name = ""
+    if "temp" in used:
+        k = used.index("temp")
+        raw_name = header[names.index("temp")] if header is not None else "temp"
+        temperature, temp_name = _temperature_column(p, table[:, k].copy(), raw_name)
+        table = np.delete(table, k, axis=1)
+        used.remove("temp")
     if not used:
         raise InputError(f"{p}: only a time column, no data columns")
     data = table
@@ -393,7 +416,27 @@ def read_csv(
             f"(first: data row {row + 1})"
         )
     rate = _rate(p, t, valid, rate_hz)
-    return CsvData(str(p), tuple(used), data, t, rate, valid, header, sources)
+    return CsvData(str(p), tuple(used), data, t, rate, valid, header, sources, temperature,
+                   temp_name)
+
+
+#: header units of a temperature column: name -> (scale, offset) to degC
+_TEMP_UNITS = {"c": (1.0, 0.0), "degc": (1.0, 0.0), "°c": (1.0, 0.0), "deg_c": (1.0, 0.0),
+               "celsius": (1.0, 0.0), "k": (1.0, -273.15), "kelvin": (1.0, -273.15),
+               "f": (5.0 / 9.0, -32.0 * 5.0 / 9.0), "degf": (5.0 / 9.0, -32.0 * 5.0 / 9.0),
+               "°f": (5.0 / 9.0, -32.0 * 5.0 / 9.0), "deg_f": (5.0 / 9.0, -32.0 * 5.0 / 9.0)}
+
+
+def _temperature_column(p: Path, values: np.ndarray, header: str) -> tuple[np.ndarray, str]:
+    """A temperature column in degC: its header's unit (``temp [K]``, ``temperature (degF)``;
+    none: degC) applied; InputError for another unit."""
+    m = re.search(r"[\[(]\s*([^\])]*?)\s*[\])]\s*$", header)
+    unit = (m.group(1) if m else "c").strip().lower().replace(" ", "_")
+    if unit not in _TEMP_UNITS:
+        raise InputError(f"{p}: temperature column {header!r}: unit {unit!r} not known "
+                         "(degC, K or degF); rename the column or map it away with --columns")
+    scale, offset = _TEMP_UNITS[unit]
+    return values * scale + offset, header
 
 
 def _check_arguments(delimiter: str | None, rate_hz: float | None, gyro_unit: str | None,
@@ -435,9 +478,11 @@ def _column_names(p: Path, columns: str | Sequence[str] | None,
             c = _ALIASES.get(_normalise(h), _normalise(h) or "_")
             names.append(c if c not in names else "_")
         if any(c in names for c in IMU_COLUMNS):
-            # an IMU log (both sensors, one, some axes): other columns (temperature, seq) are
-            # not data
-            names = [c if c in ("t", *IMU_COLUMNS) else "_" for c in names]
+            # an IMU log (both sensors, one, some axes): other columns (seq, status) are not
+            # data; a temperature column is read apart
+            names = [c if c in ("t", "temp", *IMU_COLUMNS) else "_" for c in names]
+        else:      # generic columns: a temperature series is data under its own name
+            names = [_normalise(h) if c == "temp" else c for c, h in zip(names, header)]
     elif ncols == 7:
         names = ["t", *IMU_COLUMNS]
     elif ncols == 6:

@@ -15,7 +15,6 @@ No rclpy is imported here.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -25,11 +24,19 @@ import numpy as np
 
 from allan_ros.io.common import TEMPERATURE_TYPE, InputError, check_time_base
 
-__all__ = ["TEMPERATURE_TYPE", "Temperature", "read_temperature", "temperature_topic"]
+__all__ = ["TEMPERATURE_TYPE", "Temperature", "plausible_celsius", "read_temperature",
+           "temperature_topic"]
 
 #: plausible die temperatures [degC]: readings outside are left out and counted (a NaN, a
 #: sensor's error code); the LSM9DS1 is specified from -40 to +85 degC
 _PLAUSIBLE_C = (-100.0, 200.0)
+
+
+def plausible_celsius(celsius: np.ndarray) -> np.ndarray:
+    """Which readings [degC] are plausible die temperatures (finite, -100 .. 200 degC)."""
+    c = np.asarray(celsius, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(c) & (c >= _PLAUSIBLE_C[0]) & (c <= _PLAUSIBLE_C[1])
 
 
 @dataclass(frozen=True)
@@ -92,7 +99,7 @@ def read_temperature(path: str | os.PathLike[str], topic: str, time_base: str = 
             except Exception:  # an undecodable message: counted
                 bad += 1
                 continue
-            if not (math.isfinite(value) and _PLAUSIBLE_C[0] <= value <= _PLAUSIBLE_C[1]):
+            if not plausible_celsius(np.array([value]))[0]:
                 bad += 1
                 continue
             t.append(when)

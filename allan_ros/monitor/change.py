@@ -52,7 +52,8 @@ from scipy import special
 from allan_ros.monitor.blocks import BlockStats, block_frequencies, segment_length
 
 __all__ = ["Alarm", "Baseline", "ChangeMonitor", "MonitorConfig", "SensorBaseline",
-           "SECONDS_PER_WEEK", "f_interval"]
+           "SECONDS_PER_WEEK", "f_interval", "f_test",
+           "white_row"]
 
 SECONDS_PER_WEEK = 7 * 86400.0
 #: bins of the running median that gives the line test its broadband reference
@@ -134,6 +135,31 @@ def f_interval(ratio: float, nu1: float, nu2: float, confidence: float
     return ratio / hi_q, ratio / lo_q
 
 
+def white_row(axes: Mapping[str, Any], fs: float, want: int
+              ) -> tuple[int, np.ndarray, np.ndarray]:
+    """The white-test row of a report's curves (``axes``: a sensor block's ``axes``, each
+    with ``curve.tau``, ``curve.dev``, ``curve.edf``): the first tau whose averaging factor
+    ``round(tau fs)`` is at least ``want``; returns that factor and the deviations and EDFs
+    there, one per axis in the block's order, or ``(0, [], [])`` when the curve ends
+    before it. The baseline of a report and ``allan_fleet``'s F test both read this row."""
+    taus = np.asarray(next(iter(axes.values()))["curve"]["tau"], dtype=np.float64)
+    ms = np.rint(taus * fs).astype(np.int64)
+    ok = np.flatnonzero(ms >= want)
+    if not ok.size:
+        return 0, np.empty(0), np.empty(0)
+    row = int(ok[np.argmin(ms[ok])])
+    dev = np.array([float(axes[a]["curve"]["dev"][row]) for a in axes])
+    edf = np.array([float(axes[a]["curve"]["edf"][row]) for a in axes])
+    return int(ms[row]), dev, edf
+
+
+def f_test(ratio: float, nu1: float, nu2: float) -> float:
+    """Two-sided p-value of a variance ratio ``ratio`` ~ F(``nu1``, ``nu2``) under "no
+    change": twice the smaller tail."""
+    cdf = float(special.fdtr(nu1, nu2, ratio))
+    return min(1.0, 2.0 * min(cdf, float(special.fdtrc(nu1, nu2, ratio))))
+
+
 @dataclass
 class SensorBaseline:
     """One sensor's baseline: ``m`` (white-test factor), ``avar`` (c,) at ``m / fs`` with its
@@ -198,17 +224,11 @@ class Baseline:
             block = (report.get("sensors") or {}).get(name)
             if not block:
                 raise ValueError(f"the baseline report has no {name} block")
-            axes = block["axes"]
-            taus = np.asarray(next(iter(axes.values()))["curve"]["tau"], dtype=np.float64)
-            ms = np.rint(taus * fs).astype(np.int64)
-            ok = np.flatnonzero(ms >= want)
-            if not ok.size:
+            m_row, dev, edf = white_row(block["axes"], fs, want)
+            if not m_row:
                 raise ValueError(f"the baseline report's {name} curve ends before tau = "
                                  f"{want / fs:.3g} s")
-            row = int(ok[np.argmin(ms[ok])])
-            dev = np.array([float(axes[a]["curve"]["dev"][row]) for a in axes])
-            edf = np.array([float(axes[a]["curve"]["edf"][row]) for a in axes])
-            out[name] = SensorBaseline(int(ms[row]), dev * dev, edf)
+            out[name] = SensorBaseline(m_row, dev * dev, edf)
         hours = report.get("duration_s")
         return cls(float(fs), out, source,
                    None if hours is None else float(hours) / 3600.0)
@@ -448,9 +468,7 @@ class ChangeMonitor:
         nu = sum(list(s.edf)[-k:])
         tau = m / self.fs
         ratio = sq / (2.0 * tau * tau * cnt) / avar0
-        upper = float(special.fdtrc(nu, edf0, ratio))
-        lower = float(special.fdtr(nu, edf0, ratio))
-        return 2.0 * min(upper, lower), ratio, nu
+        return f_test(ratio, nu, edf0), ratio, nu
 
     def _update(self, key: tuple[str, str, str]) -> None:
         """Re-estimate a standing alarm's factor and interval from all data since it."""

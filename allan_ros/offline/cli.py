@@ -156,9 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "a CSV file without time column; refused when it contradicts them)")
     c = p.add_argument_group("CSV input")
     c.add_argument("--columns", metavar="NAMES",
-                   help="file columns in order, e.g. t,gx,gy,gz,ax,ay,az ('_' skips a column; "
-                        "other names are generic data columns, e.g. y); default: from the "
-                        "header or the column count")
+                   help="file columns in order, e.g. t,gx,gy,gz,ax,ay,az,temp ('_' skips a "
+                        "column; temp is a die temperature in degC; other names are generic "
+                        "data columns, e.g. y); default: from the header or the column count")
     c.add_argument("--gyro-unit", choices=("rad/s", "deg/s"),
                    help="unit of the gyro data (default rad/s, checked: a white noise no MEMS "
                    "gyro has warns); a bag's values are converted too")

@@ -21,17 +21,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from allan_ros.offline.fleet_rows import DATE_FROM, PLAUSIBLE, place_rows
 from allan_ros.offline.guards import Parser, UsageError, closed_stdout_exits_quietly, in_range
 from allan_ros.offline.trend import (
-    DATE_FROM,
-    PLAUSIBLE,
     TERMS,
     Check,
     Series,
     build_series,
+    build_white,
     check_trends,
     flagged_imus,
-    place_rows,
 )
 
 PROG = "allan_fleet"
@@ -42,12 +41,14 @@ MISSING_MATPLOTLIB = (f"{PROG}: note: trend.png not written: matplotlib is not i
 TREND_FIELDS = (
     "device", "topic", "term", "unit", "date", "records", "value", "lo68", "hi68",
     "latest", "history_value", "history_lo68", "history_hi68", "history_dates", "history_p",
-    "z", "p", "threshold", "flag",
+    "z", "p", "threshold", "flag", "test", "axis", "factor", "factor_lo95", "factor_hi95",
 )
 """Columns of ``trend.csv``: one row per IMU, term and date; the test columns (``history_*``,
-``z``, ``p``, ``threshold``, ``flag``) on the latest date's row. ``flag``: ``outside`` (the
-latest value differs from the history: flagged), ``inside``, or empty (not tested: too little
-history or no interval)."""
+``z``, ``p``, ``threshold``, ``flag``, ``test`` ...) on the latest date's row. ``flag``:
+``outside`` (the latest value differs from the history: flagged), ``inside``, or empty (not
+tested: too little history or no interval). ``test``: ``F`` (the white noise's F test on the
+white-test rows, on ``axis``; ``z`` is then the normal score of ``p``) or ``z``; ``factor``:
+the latest value over the history's, with its 95 % interval."""
 
 EPILOG = f"""\
 The IMU is the device key plus the topic. Device key (default): the input's path without its
@@ -56,8 +57,10 @@ dates, times and recording suffix, less the directories all inputs share; or --d
 start stamp (summary column start_time) when it is a calendar time, else a date in the path.
 
 Test: per IMU and term (gyro N, gyro B, accel N), the latest date against the pooled earlier
-dates with both uncertainties combined (log space, from the 68.3 % intervals); Holm's
-procedure over all tests keeps the chance of any false flag at --alpha.
+dates. White noise N: the live monitor's F test of the Allan variance at its white-test tau
+(summary columns *_white_*), per axis; B (and N from older summaries): both uncertainties
+combined in log space, from the 68.3 % intervals. Holm's procedure over all tests keeps the
+chance of any false flag at --alpha.
 
 outputs (in --out): trend.csv, trend.png (needs matplotlib)
 exit codes: {EXIT_OK} no IMU flagged, {EXIT_FLAGGED} an IMU flagged, {EXIT_USAGE} usage or input
@@ -176,9 +179,11 @@ def trend_csv(series: Series, checks: Sequence[Check]) -> str:
                     flag = "" if c.p is None else ("outside" if c.flagged else "inside")
                     row += ["yes", _g(h.value if h else None), _g(h.lo68 if h else None),
                             _g(h.hi68 if h else None), c.history_dates, _g(c.history_p),
-                            _g(c.z), _g(c.p), _g(c.threshold), flag]
+                            _g(c.z), _g(c.p), _g(c.threshold), flag, c.test, c.axis,
+                            _g(c.factor), _g(c.interval[0] if c.interval else None),
+                            _g(c.interval[1] if c.interval else None)]
                 else:
-                    row += [""] * 10
+                    row += [""] * 15
                 w.writerow(row)
     return buf.getvalue()
 
@@ -187,10 +192,22 @@ def _short(v: float | None) -> str:
     return "-" if v is None else f"{v:.3e}"
 
 
+def _test_cell(c: Check) -> str:
+    if c.p is None:
+        return "-"
+    return f"F {c.axis}-axis" if c.test == "F" else f"z {c.z:+.1f}"
+
+
+def _factor_cell(c: Check) -> str:
+    if c.factor is None or c.interval is None:
+        return "-"
+    return f"{c.factor:.3f}x [{c.interval[0]:.3f}, {c.interval[1]:.3f}]"
+
+
 def format_checks(checks: Sequence[Check]) -> str:
     """The tests as an aligned text table, one line per IMU and term."""
     head = ["device", "topic", "term", "latest", "value", "68 % interval", "history",
-            "68 % interval", "z", "verdict"]
+            "68 % interval", "test", "factor [95 %]", "verdict"]
     cells = [head]
     for c in checks:
         h = c.history
@@ -200,7 +217,7 @@ def format_checks(checks: Sequence[Check]) -> str:
             c.device, c.topic, c.term, c.latest_date.isoformat(), _short(c.latest.value),
             f"[{_short(c.latest.lo68)}, {_short(c.latest.hi68)}]", _short(h.value if h else None),
             f"[{_short(h.lo68 if h else None)}, {_short(h.hi68 if h else None)}]" if h else "-",
-            "-" if c.z is None else f"{c.z:+.1f}", verdict])
+            _test_cell(c), _factor_cell(c), verdict])
     widths = [max(len(r[i]) for r in cells) for i in range(len(head) - 1)]
     return "\n".join("  ".join(x.ljust(w) for x, w in zip(r, widths)) + "  " + r[-1]
                      for r in cells)
@@ -298,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     series = build_series(placed.records)
     checks = check_trends(series, alpha=args.alpha, min_history=args.min_history,
-                          scatter=args.scatter)
+                          scatter=args.scatter, white=build_white(placed.records))
     from allan_ros.report.write import atomic_write_bytes, atomic_write_text
 
     try:
@@ -335,7 +352,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _why(checks: Sequence[Check], device: str, topic: str) -> str:
-    return ", ".join(f"{c.term} {c.direction} z={c.z:+.1f}" for c in checks
+    return ", ".join(f"{c.term} {c.direction} {_factor_cell(c)}"
+                     + (f" on {c.axis}" if c.axis else "") for c in checks
                      if c.flagged and c.z is not None and (c.device, c.topic) == (device, topic))
 
 

@@ -176,9 +176,12 @@ def masked_note(data: Any) -> list[str]:
 
 
 def read_input(path: Path, opts: Options, progress: Any | None
-          ) -> tuple[dict[str, tuple[Any, RecordingMeta]], Any | None, list[tuple[str, str]]]:
-    """Read one input as ``opts`` say (columns, units, topics, ``--sensor``): (per-topic
-    samples and metadata, generic CsvData or None, [(topic, error)]). InputError if unusable."""
+          ) -> tuple[dict[str, tuple[Any, RecordingMeta, Any | None]], Any | None,
+                     list[tuple[str, str]]]:
+    """Read one input as ``opts`` say (columns, units, topics, ``--sensor``): (per topic
+    ``(samples, metadata, temperature)``, generic CsvData or None, [(topic, error)]); the
+    temperature is a CSV's temperature column (:func:`csv_temperature`), else None (a bag's
+    temperature topic is read with the analysis). InputError if unusable."""
     from allan_ros.io import (
         ALL_IMU_TOPICS,
         IMU_TYPE,
@@ -210,7 +213,7 @@ def read_input(path: Path, opts: Options, progress: Any | None
             "columns": list(data.names), "time_base": "csv", "lost": masked_note(data)}
         if data.units:
             meta["units"] = dict(data.units)
-        return {"csv": (samples, meta)}, None, []
+        return {"csv": (samples, meta, csv_temperature(data))}, None, []
     topic: Any = None if opts.topics is None else list(opts.topics)
     errors: list[tuple[str, str]] = []
     if opts.topics == (ALL_IMU_TOPICS,):
@@ -238,8 +241,24 @@ def read_input(path: Path, opts: Options, progress: Any | None
                    RecordingMeta(**m, units_converted={"gyro": opts.gyro_unit,
                                                        "accel": opts.accel_unit}))
                for t, (s, m) in got.items()}
-    got = {t: (only_sensor(s, opts, f"{path}: topic {t!r}"), m) for t, (s, m) in got.items()}
-    return got, None, errors
+    out: dict[str, tuple[Any, RecordingMeta, Any | None]] = {
+        t: (only_sensor(s, opts, f"{path}: topic {t!r}"), m, None) for t, (s, m) in got.items()}
+    return out, None, errors
+
+
+def csv_temperature(data: Any) -> Any | None:
+    """The die temperature of a CSV's temperature column (:class:`allan_ros.io.temperature.
+    Temperature`, named ``column <header>``) on the rows with a time and a plausible reading
+    (the rest counted as left out), or None when the file has no such column."""
+    from allan_ros.io.temperature import Temperature, plausible_celsius
+
+    if data.temperature is None:
+        return None
+    t = data.times()
+    ok = np.isfinite(t) & np.isfinite(data.temperature)
+    keep = ok & plausible_celsius(data.temperature)
+    return Temperature(t[keep], data.temperature[keep], f"column {data.temperature_column}",
+                       int(np.count_nonzero(ok & ~keep)))
 
 
 def only_sensor(samples: Any, opts: Options, where: str) -> Any:

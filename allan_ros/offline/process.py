@@ -131,7 +131,8 @@ def _need_text(opts: Options, cfg: Any, fs: float | None) -> str:
 
 
 def _analyse_imu(samples: Any, meta: RecordingMeta, opts: Options, display: str,
-                 phase: Callable[[str], None] | None) -> dict[str, Any]:
+                 phase: Callable[[str], None] | None, given_temperature: Any = None
+                 ) -> dict[str, Any]:
     from allan_ros.io import InputError, timing_report
     from allan_ros.io.common import one_sensor
     from allan_ros.pipeline.analysis import analyze, estimate_rate
@@ -153,7 +154,7 @@ def _analyse_imu(samples: Any, meta: RecordingMeta, opts: Options, display: str,
                     f"{one_sensor(samples.sensors[0])} report"}
         for sensor, why in (meta.get("not_provided") or {}).items()]
 
-    temperature, temperature_info = _temperature(meta, opts)
+    temperature, temperature_info = _temperature(meta, opts, given_temperature)
     if temperature_info is not None:
         input_meta["temperature"] = temperature_info
 
@@ -193,16 +194,18 @@ def _analyse_imu(samples: Any, meta: RecordingMeta, opts: Options, display: str,
     return report
 
 
-def _temperature(meta: RecordingMeta, opts: Options
+def _temperature(meta: RecordingMeta, opts: Options, given: Any = None
                  ) -> tuple[tuple[Any, Any] | None, dict[str, Any] | None]:
-    """The die temperature beside the IMU topic of a bag (``sensor_msgs/Temperature``,
-    :mod:`allan_ros.io.temperature`) on the IMU's time base, or None; and what was used, left
-    out or could not be read, for the report's ``input.temperature`` (None: no temperature
-    topic)."""
+    """The die temperature beside the IMU data on the IMU's time base: ``given`` (a CSV's
+    temperature column), else a bag's ``sensor_msgs/Temperature`` topic
+    (:mod:`allan_ros.io.temperature`), or None; and what was used, left out or could not be
+    read, for the report's ``input.temperature`` (None: no temperature at all)."""
     from allan_ros.io import InputError, list_topics
     from allan_ros.io.common import TEMPERATURE_TYPE
     from allan_ros.io.temperature import read_temperature, temperature_topic
 
+    if given is not None:
+        return _temperature_info(given, given.topic, "the CSV's temperature column")
     if meta.get("storage") == "csv" or not meta.get("path"):
         return None, None
     try:
@@ -214,10 +217,17 @@ def _temperature(meta: RecordingMeta, opts: Options
         temp = read_temperature(meta["path"], topic, opts.time_base)
     except InputError as exc:
         return None, {"topic": None, "note": one_line(exc)}
+    return _temperature_info(temp, topic, why)
+
+
+def _temperature_info(temp: Any, topic: str, why: str
+                      ) -> tuple[tuple[Any, Any] | None, dict[str, Any]]:
+    """``(t, degC)`` of a :class:`~allan_ros.io.temperature.Temperature` (None when empty)
+    and the report's ``input.temperature`` block for it."""
     info: dict[str, Any] = {"topic": topic, "why": why, "messages": len(temp)}
     if temp.n_left_out:
         info["left_out"] = temp.n_left_out
-        info["note"] = (f"{temp.n_left_out} temperature message(s) undecodable or outside "
+        info["note"] = (f"{temp.n_left_out} temperature reading(s) undecodable or outside "
                         "-100..200 degC, left out")
     return ((temp.t, temp.celsius) if len(temp) else None), info
 
@@ -361,9 +371,9 @@ def _jobs(per_topic: Mapping[str, Any], generic: Any, opts: Options, display: st
     jobs: list[tuple[str, Callable[[], dict[str, Any]]]] = []
     if generic is not None:
         jobs.append(("data", lambda: _analyse_generic(generic, opts, display)))
-    for topic, (samples, meta) in per_topic.items():
+    for topic, (samples, meta, temperature) in per_topic.items():
         jobs.append((topic, functools.partial(_analyse_imu, samples, meta, opts, display,
-                                              phase_for(topic))))
+                                              phase_for(topic), temperature)))
     return jobs
 
 

@@ -32,11 +32,26 @@ def interval_columns(key: str) -> tuple[str, str]:
 #: the values whose 68.3 % interval summary.csv carries (the ones allan_fleet follows)
 INTERVAL_KEYS = ("gyro_N", "gyro_B", "accel_N")
 
+#: the unit of each sensor's Allan deviation (the white-test columns)
+ADEV_UNITS = {"gyro": "rad/s", "accel": "m/s^2"}
+WHITE_AXES = ("x", "y", "z")
+
+
+def white_columns(sensor: str) -> tuple[str, ...]:
+    """The ``summary.csv`` columns of a sensor's white-test row: its tau, then the Allan
+    deviation and its EDF per axis (``gyro_white_tau [s]``, ``gyro_white_adev_x [rad/s]``,
+    ``gyro_white_edf_x``, ...)."""
+    unit = ADEV_UNITS[sensor]
+    return (f"{sensor}_white_tau [s]",
+            *(f"{sensor}_white_adev_{a} [{unit}]" for a in WHITE_AXES),
+            *(f"{sensor}_white_edf_{a}" for a in WHITE_AXES))
+
+
 SUMMARY_FIELDS = (
     "input", "topic", "samples", "rate_hz", "static_s",
     *(value_column(k) for k in VALUE_UNITS), "status",
     "start_time", *(c for k in INTERVAL_KEYS for c in interval_columns(k)),
-    "upper_bounds", "stationarity",
+    "upper_bounds", "stationarity", *white_columns("gyro"), *white_columns("accel"),
 )
 """Columns of ``summary.csv`` (N white noise, B bias instability, K random walk, SI units).
 
@@ -51,7 +66,10 @@ else the value over the axes that identify B. The printed table marks those cell
 plot does. ``stationarity``: the halves/quarters test's verdict (:mod:`allan_ros.stationarity`)
 with the smallest p-value over the axes, e.g. ``not stationary (p 7.3e-05: gyro z, accel x)``
 (empty without the samples' evidence, the live analyzer's case); a record that is not
-stationary also says so in ``status``.
+stationary also says so in ``status``. Last, per sensor, the **white-test row** of the
+record's curves (:func:`white_row_cells`): the tau of the live monitor's white-noise test and,
+per axis, the Allan deviation there with its EDF; ``allan_fleet`` tests the white noise N by
+the monitor's F test on them.
 """
 BOUND_MARK = "< "
 """How the printed table marks a 95 % upper bound (the plot's ``B < 1.4e-4``)."""
@@ -128,6 +146,8 @@ def summary_row(report: Mapping[str, Any], display: str, topic: str) -> dict[str
     lost = report.get("input", {}).get("lost") or []
     misfit = fit_misfits(rep)
     row["stationarity"] = stationarity_cell(report)
+    for sensor in ADEV_UNITS:
+        row.update(white_row_cells(report, sensor))
     status = [f"partial: {len(lost)} lost-data note(s)"] if lost else []
     if row["stationarity"].startswith("not"):
         status.append(row["stationarity"])
@@ -138,6 +158,28 @@ def summary_row(report: Mapping[str, Any], display: str, topic: str) -> dict[str
         status.append("checks: " + ", ".join(dict.fromkeys(flagged)))
     row["status"] = "; ".join(status) or "ok"
     return row
+
+
+def white_row_cells(report: Mapping[str, Any], sensor: str) -> dict[str, float]:
+    """The white-test columns (:func:`white_columns`) of one sensor of a report: the curve
+    row at the live monitor's white-test tau (:func:`allan_ros.monitor.white_m` at the
+    record's rate, past the gyro's low-pass when the report states it), read as
+    :meth:`allan_ros.monitor.Baseline.from_report` reads a baseline. Empty when the sensor has
+    no three-axis curve that reaches that tau."""
+    from allan_ros.monitor.blocks import white_m
+    from allan_ros.monitor.change import white_row
+
+    fs = report.get("sample_rate_hz")
+    axes = ((report.get("sensors") or {}).get(sensor) or {}).get("axes") or {}
+    if not fs or tuple(axes) != WHITE_AXES:
+        return {}
+    lowpass = (report.get("analysis") or {}).get("gyro_lowpass_hz") if sensor == "gyro" else None
+    m, dev, edf = white_row(axes, float(fs), white_m(float(fs), lowpass))
+    if not m:
+        return {}
+    cols = white_columns(sensor)
+    return {cols[0]: m / float(fs), **dict(zip(cols[1:4], map(float, dev))),
+            **dict(zip(cols[4:], map(float, edf)))}
 
 
 def stationarity_cell(report: Mapping[str, Any]) -> str:

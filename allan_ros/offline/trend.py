@@ -1,30 +1,34 @@
 """Noise trends across a fleet: which IMUs are degrading? (the numeric core of ``allan_fleet``).
 
 Input: the rows of ``allan_offline``'s ``summary.csv`` (one per recording and IMU topic), each
-with the white noise N and bias instability B of the record and their 68.3 % intervals.
+with the white noise N and bias instability B of the record and their 68.3 % intervals and the
+white-test rows, placed in the fleet (IMU and date) by :mod:`allan_ros.offline.fleet_rows`.
 
-* An **IMU** is a device key plus the topic. The device key comes from the input's path: by
-  default the path without its dates, times and recording suffix (and the ``rosbag2`` that
-  ``ros2 bag record``'s default names leave), less the directories all inputs share
-  (``fleet/robot_3/2026-03-04.mcap`` and ``fleet/robot_3/2026-03-05.mcap`` are both
-  ``robot_3``); or a regular expression (its group ``device``, else its first group); or one
-  path component.
-* A **date** is the record's start (``start_time``, the earliest stamp, when it is a calendar
-  time: year 2000 or later — stamps counted from boot or a simulation start are not), else the
-  first ``YYYY-MM-DD`` / ``YYYY_MM_DD`` / ``YYYYMMDD`` in the path. Records of one IMU on one
-  date are pooled.
-* **The test.** Per IMU and term, in log space (the intervals are close to symmetric there):
-  a record's standard error is half the width of its 68.3 % interval,
-  ``s = (ln hi68 - ln lo68) / 2``; the history (every date before the latest) is pooled with
-  inverse-variance weights, ``x_h = sum(w x) / sum(w)``, ``s_h = 1 / sqrt(sum(w))``,
-  ``w = 1 / s^2``; the latest date is compared with it by
+* **The test of the white noise N** (gyro and accelerometer) is the live monitor's
+  (:mod:`allan_ros.monitor.change`): an F test of the Allan variance at the monitor's
+  white-test tau, per axis. A record's variance there is ``sigma^2 chi2(nu) / nu`` with
+  ``nu`` its Greenhall EDF (summary.csv's ``*_white_*`` columns); the records of a date and
+  then the dates of the history are pooled with their EDFs as weights (``sum(nu v) /
+  sum(nu)`` on ``sum(nu)`` degrees of freedom, the pooled variance of independent
+  estimates), and the latest date's variance over the history's is ``F(nu_l, nu_h)`` under
+  "no change". The axis with the smallest two-sided p-value speaks for the sensor, its p
+  times the number of axes (Bonferroni); the factor on the history is ``sqrt(ratio)`` with
+  the exact F interval (95 %). ``scatter`` enters as a log-variance ``4 ln(1 + scatter)^2``
+  per date added to ``2 / nu`` (Satterthwaite: ``nu' = 2 / (2 / nu + 4 ln(1 + scatter)^2)``).
+  Rows without the white-test columns (summaries of older versions), or whose tau differs
+  from the history's by more than 1 %, fall back to the test below.
+* **The test of the other terms** (bias instability B; N without white-test columns), in log
+  space (the intervals are close to symmetric there): a record's standard error is half the
+  width of its 68.3 % interval, ``s = (ln hi68 - ln lo68) / 2``; the history (every date
+  before the latest) is pooled with inverse-variance weights, ``x_h = sum(w x) / sum(w)``,
+  ``s_h = 1 / sqrt(sum(w))``, ``w = 1 / s^2``; the latest date is compared with it by
   ``z = (x_latest - x_h) / sqrt(s_latest^2 + s_h^2)``, two-sided ``p = 2 (1 - Phi(|z|))``.
-  Over all the tests of a run (IMUs x terms) Holm's step-down procedure keeps the family-wise
-  false-alarm rate at ``alpha`` (default 1 %): a healthy fleet has every IMU inside with
-  probability >= 99 %, whatever its size. ``scatter`` (a fraction) adds a day-to-day
-  variation that the records' own intervals do not contain (temperature, mounting) in
-  quadrature to every date; the history's chi-square p-value (``history_p``: are the earlier
-  dates consistent with one value?) tells when that is needed.
+* Over all the tests of a run (IMUs x terms) Holm's step-down procedure keeps the
+  family-wise false-alarm rate at ``alpha`` (default 1 %): a healthy fleet has every IMU
+  inside with probability >= 99 %, whatever its size. ``scatter`` (a fraction) adds a
+  day-to-day variation that the records' own intervals do not contain (temperature,
+  mounting) in quadrature to every date; the history's chi-square p-value (``history_p``:
+  are the earlier dates consistent with one value?) tells when that is needed.
 
 No ROS, no printing, no files: :mod:`allan_ros.offline.fleet` reads and writes.
 """
@@ -33,14 +37,18 @@ from __future__ import annotations
 
 import datetime as dt
 import math
-import os
-import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from scipy import stats
 
-from allan_ros.offline.summary import INTERVAL_KEYS, VALUE_UNITS, interval_columns, value_column
+from allan_ros.monitor.change import f_interval, f_test
+from allan_ros.offline.summary import (
+    INTERVAL_KEYS,
+    VALUE_UNITS,
+    interval_columns,
+    value_column,
+)
 
 
 @dataclass(frozen=True)
@@ -61,15 +69,6 @@ TERMS: tuple[Term, ...] = tuple(
     Term(k, value_column(k), *interval_columns(k), VALUE_UNITS[k], _LABELS[k])
     for k in INTERVAL_KEYS)
 """The followed terms: white noise N of both sensors, bias instability B of the gyro."""
-
-DATE_FROM = ("auto", "stamp", "path")
-MIN_CALENDAR_YEAR = 2000
-"""Start stamps before this year are taken as time since boot / simulation, not a date."""
-
-_SUFFIXES = (".mcap", ".db3", ".bag", ".csv", ".tsv", ".txt")
-_DATE = re.compile(r"(?<!\d)(\d{4})([-_]?)(\d{2})\2(\d{2})"
-                   r"(?:[-_T ]?\d{2}[-_:]?\d{2}(?:[-_:]?\d{2})?)?(?!\d)")
-
 
 # ---------------------------------------------------------------------------------------------
 # estimates
@@ -130,217 +129,91 @@ def pool(estimates: Sequence[Estimate], scatter: float = 0.0) -> tuple[Estimate,
     return _from_log(xm, 1.0 / math.sqrt(sw), n), p
 
 
+@dataclass(frozen=True)
+class White:
+    """One sensor's white-test row of a record (or of pooled records): ``tau_s`` [s] the
+    live monitor's white-test tau, per axis the Allan variance ``avar`` there [unit^2] and
+    its ``edf``; ``records`` pooled into it."""
+
+    tau_s: float
+    avar: tuple[float, ...]
+    edf: tuple[float, ...]
+    records: int = 1
+
+
+#: the sensor whose white-test row tests a term
+WHITE_OF = {"gyro_N": "gyro", "accel_N": "accel"}
+#: how far the white-test taus of two records may differ and still be pooled (relative)
+TAU_MATCH = 0.01
+
+
+def _deflate(w: White, extra: float) -> White:
+    """``w`` with a log-variance ``extra`` per axis added to ``2 / nu`` (Satterthwaite)."""
+    if not extra:
+        return w
+    return White(w.tau_s, w.avar, tuple(2.0 / (2.0 / e + extra) for e in w.edf),
+                 w.records)
+
+
+def pool_white(items: Sequence[White], extra: float = 0.0) -> White | None:
+    """EDF-weighted pool of white-test rows at one tau (module docstring), each first given
+    the log-variance ``extra`` of the AVAR (``4 ln(1 + scatter)^2``); None when the rows'
+    taus or axes differ."""
+    if not items:
+        return None
+    items = [_deflate(w, extra) for w in items]
+    tau, axes = items[0].tau_s, len(items[0].avar)
+    if any(len(w.avar) != axes or abs(w.tau_s / tau - 1.0) > TAU_MATCH for w in items):
+        return None
+    nu = [sum(w.edf[a] for w in items) for a in range(axes)]
+    avar = [sum(w.edf[a] * w.avar[a] for w in items) / nu[a] for a in range(axes)]
+    return White(tau, tuple(avar), tuple(nu), sum(w.records for w in items))
+
+
+def white_test(latest: White, history: White, confidence: float = 0.95
+               ) -> tuple[float, str, float, tuple[float, float]] | None:
+    """The F test of ``latest`` against ``history`` (module docstring): ``(p, axis, factor,
+    interval)`` with ``p`` Bonferroni-corrected over the axes and the white-noise factor's
+    exact F interval at ``confidence``; None when the taus or axes differ."""
+    if len(latest.avar) != len(history.avar) or abs(latest.tau_s / history.tau_s - 1.0) > \
+            TAU_MATCH:
+        return None
+    best: tuple[float, int, float] | None = None
+    for a, (vl, vh) in enumerate(zip(latest.avar, history.avar)):
+        ratio = vl / vh
+        pa = f_test(ratio, latest.edf[a], history.edf[a])
+        if best is None or pa < best[0]:
+            best = (pa, a, ratio)
+    assert best is not None
+    pa, a, ratio = best
+    lo, hi = f_interval(ratio, latest.edf[a], history.edf[a], confidence)
+    axis = "xyz"[a] if len(latest.avar) == 3 else str(a)
+    return min(1.0, pa * len(latest.avar)), axis, math.sqrt(ratio), (math.sqrt(lo),
+                                                                       math.sqrt(hi))
+
+
 # ---------------------------------------------------------------------------------------------
 # records
 
 
 @dataclass(frozen=True)
 class Record:
-    """One summary row placed in the fleet: IMU (device, topic), date, the term estimates."""
+    """One summary row placed in the fleet: IMU (device, topic), date, the term estimates
+    and, per sensor, the white-test row (absent in summaries of older versions)."""
 
     device: str
     topic: str
     date: dt.date
     source: str
     values: Mapping[str, Estimate]
-
-
-def _num(text: object) -> float | None:
-    try:
-        v = float(str(text))
-    except ValueError:
-        return None
-    return v if math.isfinite(v) else None
-
-
-#: Values [SI] a followed term can have (a noise density or bias instability outside this is
-#: a broken row: a 1e308 gyro N pooled into a history of 2.9e100).
-PLAUSIBLE = (1e-15, 1e3)
-
-
-def row_estimates(row: Mapping[str, str],
-                  rejected: list[str] | None = None) -> dict[str, Estimate]:
-    """The followed terms of a summary row that have a plausible value (finite, in
-    :data:`PLAUSIBLE`; the columns ``upper_bounds`` names hold 95 % upper bounds and are left
-    out); each value present but refused (NaN, inf, zero, negative, 1e308) is listed in
-    ``rejected`` as ``'<column> = <text>'``."""
-    out = {}
-    bounds = set(str(row.get("upper_bounds") or "").split())
-    for term in TERMS:
-        if term.key in bounds:
-            continue
-        text = str(row.get(term.column, "") or "").strip()
-        v = _num(text)
-        if v is None or not PLAUSIBLE[0] <= v <= PLAUSIBLE[1]:
-            if text and rejected is not None:
-                rejected.append(f"{term.key} = {text}")
-            continue
-        out[term.key] = Estimate(v, _num(row.get(term.lo, "")), _num(row.get(term.hi, "")))
-    return out
-
-
-def _valid(m: re.Match[str]) -> dt.date | None:
-    year = int(m.group(1))
-    if not 1970 <= year < 2200:
-        return None
-    try:
-        return dt.date(year, int(m.group(3)), int(m.group(4)))
-    except ValueError:
-        return None
-
-
-def path_date(path: str) -> dt.date | None:
-    """The last valid calendar date written in ``path`` (YYYY-MM-DD, YYYY_MM_DD, YYYYMMDD;
-    years 1970-2199)."""
-    found = None
-    for m in _DATE.finditer(path):
-        found = _valid(m) or found
-    return found
-
-
-def stamp_date(text: str) -> dt.date | None:
-    """The UTC date of an ISO 8601 ``start_time`` when it is a calendar time (see
-    :data:`MIN_CALENDAR_YEAR`) not after tomorrow, else None."""
-    if not text:
-        return None
-    try:
-        when = dt.datetime.fromisoformat(text.strip().replace("Z", "+00:00"))
-    except ValueError:
-        return None
-    if when.tzinfo is not None:
-        when = when.astimezone(dt.timezone.utc)
-    tomorrow = dt.datetime.now(dt.timezone.utc).date() + dt.timedelta(days=1)
-    if not MIN_CALENDAR_YEAR <= when.year or when.date() > tomorrow:
-        return None         # time since boot, or a stamp from the future (9999-12-31)
-    return when.date()
-
-
-def record_date(row: Mapping[str, str], date_from: str = "auto") -> dt.date | None:
-    """The recording date of a summary row: ``stamp``, ``path`` or ``auto`` (stamp, else
-    path)."""
-    if date_from not in DATE_FROM:
-        raise ValueError(f"date_from must be one of {', '.join(DATE_FROM)}, got {date_from!r}")
-    if date_from in ("auto", "stamp"):
-        d = stamp_date(row.get("start_time", "") or "")
-        if d is not None or date_from == "stamp":
-            return d
-    return path_date(row.get("input", "") or "")
-
-
-def _strip_dates(path: str) -> str:
-    p = path
-    for suffix in _SUFFIXES:
-        if p.lower().endswith(suffix):
-            p = p[: -len(suffix)]
-            break
-    p = _DATE.sub(lambda m: "" if _valid(m) else m.group(0), p.rstrip("/"))
-    p = re.sub(r"[-_.]+(?=/|$)", "", p)            # separators the date leaves behind
-    p = re.sub(r"(?<=/)[-_.]+", "", p)
-    p = re.sub(r"/+", "/", p).rstrip("/")
-    # what is left of `ros2 bag record`'s default name rosbag2_<date>-<time>
-    return p[: -len("/rosbag2")] if p.endswith("/rosbag2") else p
-
-
-def device_keys(paths: Sequence[str], *, regex: str | None = None,
-                part: int | None = None) -> list[str | None]:
-    """The device key of every input path (None where the rule finds none).
-
-    Parameters
-    ----------
-    paths : sequence of str
-        Inputs as in summary.csv.
-    regex : str, optional
-        ``re.search`` on the path; group ``device``, else group 1, else the whole match.
-    part : int, optional
-        The path component of that index (0 first; negative from the end).
-
-    With neither: the path without dates, times and recording suffix, less the leading
-    directories all paths share.
-    """
-    if regex is not None and part is not None:
-        raise ValueError("give a device regex or a path part, not both")
-    if regex is not None:
-        rx = re.compile(regex)
-        keys: list[str | None] = []
-        for p in paths:
-            m = rx.search(p)
-            if m is None:
-                keys.append(None)
-            elif "device" in rx.groupindex:
-                keys.append(m.group("device") or None)
-            else:
-                keys.append((m.group(1) if rx.groups else m.group(0)) or None)
-        return keys
-    if part is not None:
-        out: list[str | None] = []
-        for p in paths:
-            comps = [c for c in p.replace(os.sep, "/").split("/") if c]
-            out.append(comps[part] if -len(comps) <= part < len(comps) else None)
-        return out
-    stripped = [_strip_dates(p.replace(os.sep, "/")) for p in paths]
-    split = [s.split("/") for s in stripped]
-    common = 0
-    if len(split) > 1:
-        for column in zip(*split):
-            if len(set(column)) != 1:
-                break
-            common += 1
-        common = min(common, min(len(c) for c in split) - 1)
-    else:
-        common = max(0, len(split[0]) - 1) if split else 0
-    return ["/".join(c[common:]) or None for c in split]
-
-
-@dataclass
-class Placed:
-    """Summary rows turned into :class:`Record`s, and what could not be placed."""
-
-    records: list[Record] = field(default_factory=list)
-    failed: int = 0            # rows of inputs that failed (no values)
-    no_date: list[str] = field(default_factory=list)
-    no_device: list[str] = field(default_factory=list)
-    duplicates: int = 0
-    rejected: list[str] = field(default_factory=list)   # '<input>: <column> = <text>'
-
-
-def place_rows(rows: Iterable[Mapping[str, str]], *, date_from: str = "auto",
-               device_regex: str | None = None, device_part: int | None = None) -> Placed:
-    """Place summary rows in the fleet (device, topic, date); failed rows and exact
-    duplicates (the same row in two summaries) are counted, not used."""
-    rows = list(rows)
-    keys = device_keys([r.get("input", "") or "" for r in rows], regex=device_regex,
-                       part=device_part)
-    out = Placed()
-    seen: set[tuple[str, ...]] = set()
-    for row, key in zip(rows, keys):
-        bad: list[str] = []
-        values = row_estimates(row, bad)
-        out.rejected.extend(f"{row.get('input', '') or '?'}: {b}" for b in bad)
-        if not values:
-            out.failed += 1
-            continue
-        ident = tuple(str(row.get(k, "")) for k in ("input", "topic", "start_time",
-                                                    TERMS[0].column, TERMS[2].column))
-        if ident in seen:
-            out.duplicates += 1
-            continue
-        seen.add(ident)
-        src = row.get("input", "") or ""
-        if key is None:
-            out.no_device.append(src)
-            continue
-        date = record_date(row, date_from)
-        if date is None:
-            out.no_date.append(src)
-            continue
-        out.records.append(Record(key, row.get("topic", "") or "", date, src, values))
-    return out
+    white: Mapping[str, White] = field(default_factory=dict)
 
 
 # ---------------------------------------------------------------------------------------------
 # series and the test
 
 Series = dict[tuple[str, str], dict[str, list[tuple[dt.date, Estimate]]]]
+WhiteSeries = dict[tuple[str, str], dict[str, dict[dt.date, White]]]
 
 
 def build_series(records: Iterable[Record]) -> Series:
@@ -361,12 +234,32 @@ def build_series(records: Iterable[Record]) -> Series:
     return out
 
 
+def build_white(records: Iterable[Record]) -> WhiteSeries:
+    """Per IMU ``(device, topic)`` and sensor: ``{date: white-test row pooled over that
+    date}`` (dates whose records' taus differ are left out)."""
+    raw: dict[tuple[str, str], dict[str, dict[dt.date, list[White]]]] = {}
+    for r in records:
+        per = raw.setdefault((r.device, r.topic), {})
+        for sensor, w in r.white.items():
+            per.setdefault(sensor, {}).setdefault(r.date, []).append(w)
+    out: WhiteSeries = {}
+    for imu, per in raw.items():
+        out[imu] = {}
+        for sensor, days in per.items():
+            pooled = {d: pool_white(ws) for d, ws in sorted(days.items())}
+            out[imu][sensor] = {d: w for d, w in pooled.items() if w is not None}
+    return out
+
+
 @dataclass(frozen=True)
 class Check:
     """The test of one IMU's latest date against its history, for one term.
 
     ``z``, ``p`` are None (and ``flagged`` False) when there is too little history or no
-    interval; ``threshold`` is the Holm level ``p`` was compared with.
+    interval; ``threshold`` is the Holm level ``p`` was compared with. ``test`` says which
+    test gave ``p``: ``F`` (the white noise's F test on ``axis``; ``z`` is then the signed
+    normal score of ``p``) or ``z`` (log space); ``factor`` is the latest value over the
+    history's with its 95 % ``interval``.
     """
 
     device: str
@@ -381,6 +274,10 @@ class Check:
     p: float | None
     threshold: float | None
     flagged: bool
+    test: str = ""
+    axis: str = ""
+    factor: float | None = None
+    interval: tuple[float, float] | None = None
 
     @property
     def direction(self) -> str:
@@ -391,7 +288,7 @@ class Check:
 
 
 def check_trends(series: Series, *, alpha: float = 0.01, min_history: int = 2,
-                 scatter: float = 0.0) -> list[Check]:
+                 scatter: float = 0.0, white: WhiteSeries | None = None) -> list[Check]:
     """Test every IMU's latest date against its earlier ones (module docstring).
 
     Parameters
@@ -405,6 +302,9 @@ def check_trends(series: Series, *, alpha: float = 0.01, min_history: int = 2,
     scatter : float
         Relative day-to-day variation added in quadrature to every date (0: the records'
         intervals alone).
+    white : WhiteSeries, optional
+        From :func:`build_white`: the white noise N is then tested by the F test where the
+        latest date and ``min_history`` earlier ones have white-test rows at one tau.
 
     Returns
     -------
@@ -434,10 +334,16 @@ def check_trends(series: Series, *, alpha: float = 0.01, min_history: int = 2,
                 h, hp = pool([e for _d, e in days[:-1]], scatter)
                 item.update(history=h, history_p=hp)
                 if len(hist) >= min_history and latest.sigma is not None and h.sigma:
-                    s_l2 = latest.sigma ** 2 + extra
-                    z = (math.log(latest.value) - math.log(h.value)) / math.sqrt(
-                        s_l2 + h.sigma ** 2)
-                    item.update(z=z, p=float(2.0 * stats.norm.sf(abs(z))))
+                    s2 = latest.sigma ** 2 + extra + h.sigma ** 2
+                    z = (math.log(latest.value) - math.log(h.value)) / math.sqrt(s2)
+                    half = float(stats.norm.ppf(0.975)) * math.sqrt(s2)
+                    ratio = latest.value / h.value
+                    item.update(z=z, p=float(2.0 * stats.norm.sf(abs(z))), test="z",
+                                factor=ratio, interval=(ratio * math.exp(-half),
+                                                        ratio * math.exp(half)))
+            f = _f_item(white, (device, topic), term.key, latest_date, min_history, extra)
+            if f is not None:
+                item.update(f)
             pre.append(item)
     tested = sorted((i for i, c in enumerate(pre) if c["p"] is not None),
                     key=lambda i: (float(pre[i]["p"]), i))  # type: ignore[arg-type]
@@ -456,6 +362,28 @@ def check_trends(series: Series, *, alpha: float = 0.01, min_history: int = 2,
             for i, c in enumerate(pre)]
 
 
+def _f_item(white: WhiteSeries | None, imu: tuple[str, str], term: str, latest_date: dt.date,
+            min_history: int, extra: float) -> dict[str, object] | None:
+    """The F test's fields of a check (None where it cannot run: see :func:`check_trends`)."""
+    sensor = WHITE_OF.get(term)
+    days = ((white or {}).get(imu) or {}).get(sensor or "") or {}
+    if sensor is None or latest_date not in days:
+        return None
+    earlier = [w for d, w in days.items() if d < latest_date]
+    if len(earlier) < min_history:
+        return None
+    history = pool_white(earlier, 4.0 * extra)
+    latest = pool_white([days[latest_date]], 4.0 * extra)
+    if history is None or latest is None:
+        return None
+    out = white_test(latest, history)
+    if out is None:
+        return None
+    p, axis, factor, interval = out
+    z = math.copysign(float(stats.norm.isf(p / 2.0)), factor - 1.0) if p < 1.0 else 0.0
+    return dict(z=z, p=p, test="F", axis=axis, factor=factor, interval=interval)
+
+
 def flagged_imus(checks: Iterable[Check]) -> list[tuple[str, str]]:
     """The IMUs (device, topic) with at least one flagged term, in order."""
     out: list[tuple[str, str]] = []
@@ -466,24 +394,20 @@ def flagged_imus(checks: Iterable[Check]) -> list[tuple[str, str]]:
 
 
 __all__ = [
-    "DATE_FROM",
-    "MIN_CALENDAR_YEAR",
     "TERMS",
     "Check",
     "Estimate",
-    "Placed",
     "Record",
     "Series",
     "Term",
+    "White",
+    "WhiteSeries",
     "build_series",
+    "build_white",
     "check_trends",
-    "device_keys",
     "flagged_imus",
     "log_sigma",
-    "path_date",
-    "place_rows",
     "pool",
-    "record_date",
-    "row_estimates",
-    "stamp_date",
+    "pool_white",
+    "white_test",
 ]

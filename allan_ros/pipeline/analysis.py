@@ -514,6 +514,7 @@ def _report_skeleton(fs: float | None, windows: Mapping[str, Any] | None,
             "detect_static": config.detect_static,
             "windows": dict(windows or {}),
             "kalibr_mode": config.kalibr_mode,
+            "gyro_lowpass_hz": config.gyro_lowpass_hz,
         },
         "sensors": sensors,
     }
