@@ -1,7 +1,8 @@
 """How the samples' evidence (:mod:`allan_ros.model.psd_evidence`) steers and checks the Allan fit.
 
-Three stated rules, each applied only where evidence exists (offline, API, demo; the live
-analyzer passes none and fits as before):
+Three stated rules, each applied only where evidence exists (offline, API, demo from the
+samples; the live analyzer from the Welch PSD of its static pieces, without a quantization
+step, so rule 3 does not act there):
 
 1. **Lines' taus left out** (:func:`line_tau_min`). A line of power ``P`` [u^2] at ``f`` adds
    ``A^2 (sin^2(pi f tau)/(pi f tau))^2`` to the Allan variance (IEEE 952 sinusoidal noise,

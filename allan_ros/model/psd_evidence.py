@@ -3,8 +3,10 @@ lines, the sensor's low-pass corner), the quantization step of the values, and t
 
 Why: an Allan curve folds a line, a low-pass and white noise into one slope; a metrologist
 looks at the spectrum first. Each axis's :class:`AxisEvidence` (:func:`axis_evidence`) is an
-optional input of :func:`pipeline.analysis.build_report` (computed where raw samples exist:
-offline, API, demo; the live analyzer keeps only pooled Allan sums and has none) and is used
+optional input of :func:`pipeline.analysis.build_report` (computed from the samples offline,
+in the API and the demo; the live analyzer keeps no samples but the Welch PSD of its static
+pieces, whose :func:`spectrum_evidence` has the spectrum's findings without the step and the
+tails) and is used
 three ways (:mod:`model.evidence_rules`): the fit starts above the lines and the low-pass,
 Q is allowed only where the data support it, and N is cross-checked against the PSD floor.
 
@@ -41,14 +43,15 @@ from __future__ import annotations
 import bisect
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from allan_ros.allan.edf import chi2_ppf
 
-__all__ = ["AxisEvidence", "Line", "axis_evidence", "evidence_of"]
+__all__ = ["AxisEvidence", "Line", "axis_evidence", "evidence_of", "linear_detrend",
+           "spectrum_evidence", "welch_segment"]
 
 #: Robust sigmas beyond which a first difference counts as an outlier.
 OUTLIER_SIGMAS = 6.0
@@ -105,7 +108,7 @@ class AxisEvidence:
                 "lines": [ln.to_dict() for ln in self.lines],
                 "lowpass_corner_hz": self.corner_hz, "skirt_tau_s": self.skirt_tau_s,
                 "quantization_step": self.step,
-                "kurtosis": _fin(self.kurtosis), "outlier_fraction": self.outlier_fraction,
+                "kurtosis": _fin(self.kurtosis), "outlier_fraction": _fin(self.outlier_fraction),
                 "n_clipped_ratio": _fin(self.n_clipped_ratio)}
 
 
@@ -113,13 +116,21 @@ def _fin(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
+def welch_segment(fs: float, n: int | None = None) -> int:
+    """The Welch segment [samples]: ``2^ceil(log2(64 fs))`` (a resolution of at most 1/64 Hz),
+    at most a quarter of a record of ``n`` samples (None: a stream, no cap), at least 64."""
+    nper = 2 ** int(math.ceil(math.log2(64.0 * fs)))
+    if n is not None:
+        nper = min(nper, 2 ** int(math.floor(math.log2(max(n // 4, 64)))))
+    return max(64, nper)
+
+
 def _welch(y: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray, int]:
     from scipy.signal import welch  # lazily: only where samples exist
 
-    nper = 2 ** int(math.ceil(math.log2(64.0 * fs)))
-    nper = max(64, min(nper, 2 ** int(math.floor(math.log2(max(y.size // 4, 64))))))
+    nper = welch_segment(fs, y.size)
     f, s = welch(y, fs=fs, window="hann", nperseg=nper, noverlap=nper // 2,
-                 detrend=_linear_detrend(nper), scaling="density")
+                 detrend=linear_detrend(nper), scaling="density")
     segments = max(1, (y.size - nper) // (nper // 2) + 1)
     return f, s, segments
 
@@ -133,7 +144,7 @@ def _ramp(n: int) -> np.ndarray:
     return t
 
 
-def _linear_detrend(n: int) -> Any:
+def linear_detrend(n: int) -> Any:
     """Each segment less its least-squares straight line, as ``detrend='linear'`` but by
     projection on the (orthogonal) constant and centred ramp: two dot products per segment
     instead of a least-squares solve (the per-segment solve was 60 % of the Welch PSD)."""
@@ -344,8 +355,7 @@ def axis_evidence(y: Any, fs: float) -> AxisEvidence:
     if y.size < 256:
         return AxisEvidence(nan, (nan, nan), nan, (), None, step, float(fs), nan, 0.0, nan)
     f, s, segments = _welch(y, fs)
-    lines, mask = _lines(f, s, segments)
-    mean, band, rel_se, corner = _floor(f, s, mask, segments)
+    ev, mean = _spectrum(f, s, segments, fs)
     # temporaries in place (the same numbers): a 3 h column at 400 Hz is 35 MB
     d = np.diff(y)
     med = float(np.median(d))
@@ -373,11 +383,33 @@ def axis_evidence(y: Any, fs: float) -> AxisEvidence:
         ratio = math.sqrt(mc / mean) if mean > 0 else nan
     elif math.isfinite(mean):
         ratio = 1.0
+    return replace(ev, step=step, kurtosis=kurt,
+                   outlier_fraction=float(np.count_nonzero(far)) / max(1, far.size),
+                   n_clipped_ratio=ratio)
+
+
+def _spectrum(f: np.ndarray, s: np.ndarray, segments: int, fs: float
+              ) -> tuple[AxisEvidence, float]:
+    """The spectrum's findings (lines, floor, corner, skirt) and the floor's mean PSD."""
+    nan = float("nan")
+    lines, mask = _lines(f, s, segments)
+    mean, band, rel_se, corner = _floor(f, s, mask, segments)
     return AxisEvidence(math.sqrt(mean / 2.0) if math.isfinite(mean) else nan, band, rel_se,
-                        tuple(lines), corner, step, float(fs), kurt,
-                        float(np.count_nonzero(far)) / max(1, far.size), ratio,
+                        tuple(lines), corner, None, float(fs), nan, nan, nan,
                         skirt_tau_s=skirt_tau(f, s, mask, mean, band[1], fs, rel_se,
-                                              segments))
+                                              segments)), mean
+
+
+def spectrum_evidence(f: np.ndarray, s: np.ndarray, segments: int, fs: float
+                      ) -> AxisEvidence:
+    """The evidence a Welch PSD alone gives (``f`` [Hz], one-sided ``s`` [u^2/Hz] the mean
+    of ``segments`` Hann periodograms of :func:`welch_segment` samples, 50 % overlap): the
+    lines, the white floor, the low-pass corner and the skirt, as :func:`axis_evidence` finds
+    them; no quantization step (None: Q is not refused), the tails not examined (NaN). The
+    live analyzer's evidence, from its pooled static windows
+    (:class:`allan_ros.pipeline.live_spectrum.SpectrumAccumulator`)."""
+    return _spectrum(np.asarray(f, dtype=np.float64), np.asarray(s, dtype=np.float64),
+                     int(segments), fs)[0]
 
 
 def evidence_of(rate: Any, fs: float) -> list[AxisEvidence]:

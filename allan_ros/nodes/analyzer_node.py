@@ -383,6 +383,7 @@ class AllanAnalyzerNode(Node):
                 return None
             c = self.analyzer.counters
             windows = self.analyzer.window_summary()
+            spectra = self.analyzer.spectra()
         cfg = AnalysisConfig(confidence=conf, kalibr_mode=str(self.values["kalibr_mode"]),
                              rostopic=self.topic, taus=int(self.values["points_per_decade"]),
                              fit_tau_min_s=self.values["fit_tau_min_s"] or None,
@@ -390,7 +391,8 @@ class AllanAnalyzerNode(Node):
                              gyro_lowpass_hz=self.values["gyro_lowpass_hz"] or None)
         self.snapshots += 1
         meta = {"source": "live", "topic": self.topic, "counters": dict(c.__dict__),
-                "snapshot": self.snapshots, "report_blocks": self.monitor.report_blocks()}
+                "snapshot": self.snapshots, "report_blocks": self.monitor.report_blocks(),
+                "spectra": spectra}
         return {"gyro": gyro, "accel": accel}, cfg, windows, meta
 
     def _on_publish(self) -> None:

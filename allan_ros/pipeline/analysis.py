@@ -425,8 +425,10 @@ def build_report(results: Mapping[str, AllanResult], *, config: AnalysisConfig,
     whose result has fewer than three columns (a single-axis log: ``{'gyro': ('x',)}``).
     ``evidence`` (optional, per sensor one :class:`allan_ros.model.psd_evidence.AxisEvidence` per
     axis, :func:`sample_evidence`): what the samples' spectrum says; it sets the fit's start and
-    Q's admission (:mod:`model.evidence_rules`) and each axis's ``evidence`` block. Without
-    it (the live analyzer, which keeps only Allan sums) the fit uses the curve alone.
+    Q's admission (:mod:`model.evidence_rules`) and each axis's ``evidence`` block. The live
+    analyzer passes the evidence of its static pieces' Welch PSD
+    (:mod:`pipeline.live_spectrum`: no quantization step, no tails); without evidence the fit
+    uses the curve alone.
     """
     units = {**UNITS, **(units or {})}
     windows = as_window_dict(windows)
@@ -601,7 +603,13 @@ def evidence_block(ev: AxisEvidence, fit: Any, fit_range: Any) -> dict[str, Any]
 def tails_note(ev: AxisEvidence) -> dict[str, Any]:
     """The tails' verdict: heavy when more than 0.1 % of the first differences lie beyond 6
     robust sigma (a Gaussian puts 2e-9 there) or their excess kurtosis exceeds 1 (0 for a
-    Gaussian, negative for lines), with the effect on N of clipping them."""
+    Gaussian, negative for lines), with the effect on N of clipping them. Evidence from a
+    spectrum alone (the live analyzer's) has not seen the samples: the tails are not
+    examined."""
+    if not math.isfinite(ev.outlier_fraction):
+        return {"heavy": None, "kurtosis": None, "outlier_fraction": None,
+                "n_clipped_ratio": None,
+                "note": "tails not examined (the live analyzer keeps no samples)"}
     heavy = ev.outlier_fraction > 1e-3 or (math.isfinite(ev.kurtosis) and ev.kurtosis > 1.0)
     ratio = ev.n_clipped_ratio
     effect = ("" if not math.isfinite(ratio) else

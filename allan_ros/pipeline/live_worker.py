@@ -20,6 +20,7 @@ from typing import Any
 
 from allan_ros.allan.deviations import AllanResult
 from allan_ros.pipeline.analysis import AnalysisConfig, build_report
+from allan_ros.pipeline.live_spectrum import evidence_of_psd
 from allan_ros.pipeline.window_summary import WindowSummary
 from allan_ros.report.write import write_outputs
 
@@ -51,11 +52,17 @@ def make_pool(kind: str) -> Executor:
 def fit(args: FitArgs) -> dict[str, Any]:
     """The report (schema 1) of a snapshot ``(curves, config, windows, input_meta)``; the
     meta's ``report_blocks`` (the monitor's ``monitor`` and ``temperature`` blocks) become
-    top-level blocks of the report."""
+    top-level blocks of the report, its ``spectra`` (the static pieces' Welch PSD per sensor,
+    :meth:`StreamingAnalyzer.spectra`) the fit's evidence, as the samples' spectrum is
+    offline (:func:`allan_ros.model.psd_evidence.spectrum_evidence`)."""
     curves, config, windows, meta = args
     blocks = meta.get("report_blocks") or {}
-    meta = {k: v for k, v in meta.items() if k != "report_blocks"}
-    report = build_report(curves, config=config, windows=windows, input_meta=meta)
+    spectra = meta.get("spectra") or {}
+    meta = {k: v for k, v in meta.items() if k not in ("report_blocks", "spectra")}
+    evidence = {s: evidence_of_psd(f, psd, k, curves[s].fs)
+                for s, (f, psd, k) in spectra.items() if s in curves}
+    report = build_report(curves, config=config, windows=windows, input_meta=meta,
+                          evidence=evidence or None)
     report.update(blocks)
     return report
 

@@ -18,6 +18,7 @@ import numpy as np
 from allan_ros.allan.deviations import AllanResult
 from allan_ros.base.samples import ImuSamples
 from allan_ros.pipeline.checks import implausible_mask
+from allan_ros.pipeline.live_spectrum import SpectrumAccumulator
 from allan_ros.pipeline.pooling import (
     AllanAccumulator,
     accumulator_bytes,
@@ -90,10 +91,15 @@ class StreamingConfig:
         The range of plausible sample rates [Hz] (default 0.1 to 10 000 Hz): an estimated rate
         outside it is rejected (its samples counted in ``rejected_rate``) and estimated anew.
     max_memory_bytes : int
-        Bound [bytes] of the two accumulators, angle buffers and per-tau sums (default
-        512 MiB). Where ``tau_max_s`` (or the largest explicit ``m``) at the stream's rate
-        would need more, the grid ends at the largest averaging factor that fits, with a
-        warning; the input can never make the analyzer allocate more.
+        Bound [bytes] of the two accumulators, angle buffers and per-tau sums, and the two
+        spectra (default 512 MiB). Where ``tau_max_s`` (or the largest explicit ``m``) at the
+        stream's rate would need more, the grid ends at the largest averaging factor that
+        fits, with a warning; the input can never make the analyzer allocate more. The spectra
+        take at most an eighth of it each (their segment halved where the offline one does
+        not fit: 2^16 samples at 952 Hz are 2.4 MB).
+    spectrum : bool
+        Keep the Welch PSD of the static pieces (:mod:`allan_ros.pipeline.live_spectrum`), the
+        live fit's evidence (default True).
     stamp_jump_s : float
         A stamp more than this [s] ahead of every earlier one is a *jump*. When the samples
         after it continue the clock from before it, it was one bad stamp (a glitch, a 2038
@@ -116,6 +122,7 @@ class StreamingConfig:
     fs_max_hz: float = 10_000.0
     max_memory_bytes: int = 512 * 2**20
     stamp_jump_s: float = 1.0
+    spectrum: bool = True
 
     def __post_init__(self) -> None:
         if self.fs is not None:
@@ -362,6 +369,7 @@ class StreamingAnalyzer:
         self.m: np.ndarray | None = None
         self._gyro_acc: AllanAccumulator | None = None
         self._accel_acc: AllanAccumulator | None = None
+        self._spectra: dict[str, SpectrumAccumulator] = {}
         self._restart(self.config.fs)
 
     def _restart(self, fs: float | None) -> None:
@@ -384,6 +392,7 @@ class StreamingAnalyzer:
         self._accel_sum = np.zeros(3)
         self._commit_t = math.nan        # stamp of the last committed sample
         self._rate_fit = _RateFit(cfg.stamp_jump_s)
+        self._spectra = {}
         self.fs = None
         self._det: StaticDetector | None = None
         self._tracker: SegmentTracker | None = None
@@ -396,7 +405,12 @@ class StreamingAnalyzer:
         m = np.asarray(cfg.m, dtype=np.int64) if cfg.m is not None else m_grid(
             fs, cfg.tau_max_s, int(cfg.points_per_decade))
         # 1 MiB of the budget for the per-tau sums (O(taus x axes), tens of kB)
-        m_cap = max_m_for_bytes((int(cfg.max_memory_bytes) - _SUMS_RESERVE) // 2, 3)
+        avail = int(cfg.max_memory_bytes) - _SUMS_RESERVE
+        nper = SpectrumAccumulator.segment_within(fs, 3, avail // 8)
+        spectra = 2 * SpectrumAccumulator.bytes_for(nper, 3)
+        fits = spectra <= avail // 4 and avail - spectra >= 2 * accumulator_bytes(1.0, 1.0, 3)
+        spectra = spectra if cfg.spectrum and fits else 0
+        m_cap = max_m_for_bytes((avail - spectra) // 2, 3)
         if m[-1] > m_cap:
             m = m[m <= m_cap]
             if cfg.m is None and (m.size == 0 or m[-1] < m_cap):
@@ -416,6 +430,8 @@ class StreamingAnalyzer:
             self._accel_acc = None   # free the old buffers before allocating new ones
             self._gyro_acc = AllanAccumulator(fs, m, 3)
             self._accel_acc = AllanAccumulator(fs, m, 3)
+        self._spectra = ({s: SpectrumAccumulator(fs, 3, nper) for s in ("gyro", "accel")}
+                         if spectra else {})
         self._det = StaticDetector(cfg.detector, fs, max_gap_factor=cfg.max_gap_factor)
         self._tracker = SegmentTracker(cfg.detector.min_samples(fs),
                                        cfg.detector.trim_samples(fs))
@@ -668,6 +684,9 @@ class StreamingAnalyzer:
         assert self._gyro_acc is not None and self._accel_acc is not None
         self._gyro_acc.add(g)
         self._accel_acc.add(a)
+        if self._spectra:
+            self._spectra["gyro"].add(g, self._piece_n == 0)
+            self._spectra["accel"].add(a, self._piece_n == 0)
         self._piece_n += g.shape[0]
         self._used += g.shape[0]
         self._longest = max(self._longest, self._piece_n)
@@ -780,6 +799,17 @@ class StreamingAnalyzer:
             longest_s=self._longest / rate, samples_total=self._received,
             rejected_implausible=int(self._counts["rejected_nan"]),
             accel_mean=tuple((self._accel_sum / used).tolist()) if used else None)
+
+    def spectra(self) -> dict[str, tuple[np.ndarray, np.ndarray, int]]:
+        """Per sensor the Welch PSD of the static pieces so far (``(f [Hz], S (bins, 3),
+        segments)``, :meth:`SpectrumAccumulator.psd`); a sensor without a full segment yet is
+        left out. A copy: the live fit's worker turns it into evidence."""
+        out = {}
+        for sensor, acc in self._spectra.items():
+            got = acc.psd()
+            if got is not None:
+                out[sensor] = got
+        return out
 
     def _result(self, acc: AllanAccumulator | None, confidence: float,
                 alpha: Any) -> AllanResult | None:
