@@ -43,14 +43,16 @@ def load_baseline(path: str) -> dict[str, Any]:
 def record_blocks(samples: Any, config: Any, baseline: Mapping[str, Any] | None,
                   source: str, monitor: MonitorConfig | None = None,
                   temperature: tuple[np.ndarray, np.ndarray] | None = None,
-                  with_monitor: bool = True) -> dict[str, Any]:
+                  with_monitor: bool = True, static: Any = None) -> dict[str, Any]:
     """The report's ``monitor`` block (when ``with_monitor``: the static windows tested block
     by block against ``baseline``, a report, or with None the first ``baseline_hours`` of the
     record) and ``temperature`` block (when ``temperature``, ``(t [s], degC)`` on the samples'
-    time base, gives the blocks a temperature), as :meth:`LiveMonitor` makes them live."""
+    time base, gives the blocks a temperature), as :meth:`LiveMonitor` makes them live.
+    ``static``: :func:`allan_ros.pipeline.analysis.static_windows` of ``samples`` under
+    ``config`` when the caller has found them (the analysis did)."""
     from allan_ros.pipeline.analysis import static_windows
 
-    clean, segments, fs, _, _ = static_windows(samples, config)
+    clean, segments, fs, _, _ = static or static_windows(samples, config)
     sensors = tuple(s for s in ("gyro", "accel") if s in clean.sensors
                     and len(clean.axes_of(s)) == 3)
     cfg = LiveMonitorConfig(monitor=monitor or MonitorConfig(),

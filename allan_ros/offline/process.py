@@ -135,7 +135,7 @@ def _analyse_imu(samples: Any, meta: RecordingMeta, opts: Options, display: str,
                  ) -> dict[str, Any]:
     from allan_ros.io import InputError, timing_report
     from allan_ros.io.common import one_sensor
-    from allan_ros.pipeline.analysis import analyze, estimate_rate
+    from allan_ros.pipeline.analysis import analyze, estimate_rate, static_windows
     from allan_ros.pipeline.checks import LimitError, check_grid, timing_checks
 
     topic = meta.get("topic", "")
@@ -169,7 +169,10 @@ def _analyse_imu(samples: Any, meta: RecordingMeta, opts: Options, display: str,
         if fs:   # the grid --tau-max asks for
             check_grid(2 * _tau_max_m(opts, fs) + 2, "all",
                        what=f"--tau-max {opts.tau_max:g} s with --taus all at {fs:.6g} Hz")
-        report = analyze(samples, cfg, input_meta=input_meta, progress=phase)
+        monitored = bool(opts.baseline) or temperature is not None
+        # the windows are found once: the analysis and the offline monitor share them
+        static = static_windows(samples, cfg) if monitored and not cfg.robust else None
+        report = analyze(samples, cfg, input_meta=input_meta, progress=phase, static=static)
     except LimitError as exc:
         raise InputError(f"{display} {topic}: {exc}") from None
     except ValueError as exc:
@@ -177,14 +180,14 @@ def _analyse_imu(samples: Any, meta: RecordingMeta, opts: Options, display: str,
                               f"{split_hint(timing, base)}") from None
     refuse(f"{display} {topic}", report["input"]["checks"])
     _check_tau_max(report, opts, cfg, display, topic)
-    if opts.baseline or temperature is not None:
+    if monitored:
         from allan_ros.monitor.offline import load_baseline, record_blocks
 
         try:
             baseline = load_baseline(opts.baseline) if opts.baseline else None
             report.update(record_blocks(samples, cfg, baseline, opts.baseline or "",
                                         temperature=temperature,
-                                        with_monitor=bool(opts.baseline)))
+                                        with_monitor=bool(opts.baseline), static=static))
         except ValueError as exc:
             raise AnalysisFailure(f"{display} {topic}: --baseline: {exc}") from None
     if meta.get("storage") == "csv" and not opts.rostopic and "kalibr" in report:

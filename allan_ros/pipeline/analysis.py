@@ -20,7 +20,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -136,12 +136,21 @@ class AnalysisConfig:
 estimate_rate = estimate_fs
 
 
-def static_windows(samples: ImuSamples, config: AnalysisConfig
-                   ) -> tuple[ImuSamples, list[tuple[int, int]], float, int,
-                              list[dict[str, Any]]]:
-    """The samples an analysis uses and their static, gap-free windows: ``(samples without
-    implausible and clipped values, [start, stop) windows, fs [Hz], implausible samples,
-    clipped axis sides)`` (the Allan sums' windows, and the offline monitor's)."""
+class StaticWindows(NamedTuple):
+    """The samples an analysis uses and their static, gap-free windows: the samples without
+    implausible and clipped values, ``[start, stop)`` windows, ``fs`` [Hz], the implausible
+    samples' count and the clipped axis sides (the Allan sums' windows, and the offline
+    monitor's: :func:`analyze` hands them on so that they are found once)."""
+
+    samples: ImuSamples
+    segments: list[tuple[int, int]]
+    fs: float
+    n_implausible: int
+    clipped: list[dict[str, Any]]
+
+
+def static_windows(samples: ImuSamples, config: AnalysisConfig) -> StaticWindows:
+    """The :class:`StaticWindows` of ``samples`` under ``config``."""
     if len(samples) < 3:
         raise ValueError(f"record too short: {len(samples)} samples")
     fs = float(config.fs) if config.fs else estimate_rate(samples.t)
@@ -151,18 +160,20 @@ def static_windows(samples: ImuSamples, config: AnalysisConfig
     samples, clipped = reject_clipped(samples)
     segments = static_segments(samples, config.detector, max_gap_factor=config.max_gap_factor,
                                fs=fs, detect_static=config.detect_static)
-    return samples, [(int(a), int(b)) for a, b in segments], fs, n_implausible, clipped
+    return StaticWindows(samples, [(int(a), int(b)) for a, b in segments], fs, n_implausible,
+                         clipped)
 
 
 def allan_results(samples: ImuSamples, config: AnalysisConfig,
-                  progress: Callable[[str], None] | None = None
+                  progress: Callable[[str], None] | None = None,
+                  static: StaticWindows | None = None
                   ) -> tuple[dict[str, AllanResult], WindowSummary]:
     """Pooled overlapping Allan deviation of gyro and accel (those of ``samples.sensors``)
-    over the static windows.
+    over the static windows (``static``: those of ``samples``, when already found).
 
     Returns the results per sensor and the summary of the windows used.
     """
-    samples, segments, fs, n_implausible, clipped = static_windows(samples, config)
+    samples, segments, fs, n_implausible, clipped = static or static_windows(samples, config)
     lengths = np.array([b - a for a, b in segments], dtype=np.int64)
     if lengths.size == 0 or lengths.max() < 3:
         raise ValueError(
@@ -244,11 +255,14 @@ def reject_clipped(samples: ImuSamples) -> tuple[ImuSamples, list[dict[str, Any]
 
 def analyze(samples: ImuSamples, config: AnalysisConfig | Mapping[str, Any] | None = None, *,
             input_meta: Mapping[str, Any] | None = None,
-            progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+            progress: Callable[[str], None] | None = None,
+            static: StaticWindows | None = None) -> dict[str, Any]:
     """The full offline analysis of one IMU record: the report dict (schema 1).
 
     ``config``: an :class:`AnalysisConfig`, or a mapping of its fields (``{'fs': 100.0}``;
-    an unknown key is a TypeError naming it)."""
+    an unknown key is a TypeError naming it). ``static``: :func:`static_windows` of these
+    samples under this config, when the caller has them (the offline monitor needs them too);
+    ignored under ``config.robust``, whose windows are those of the clipped samples."""
     if isinstance(config, Mapping):
         config = AnalysisConfig(**config)
     elif config is not None and not isinstance(config, AnalysisConfig):
@@ -262,7 +276,8 @@ def analyze(samples: ImuSamples, config: AnalysisConfig | Mapping[str, Any] | No
     robust_block = None
     if config.robust:
         samples, robust_block = robust_samples(samples, config)
-    results, windows = allan_results(samples, config, progress)
+        static = None
+    results, windows = allan_results(samples, config, progress, static)
     if progress:
         progress("the samples' spectrum")
     assert windows.longest_window is not None
