@@ -14,10 +14,12 @@ Claims (one-sided binomial tests at 0.1 %, as ``test_fit_coverage``):
 * the drifting quarter is flagged ``not stationary`` on most axes, the stationary records
   rarely; the heavy-tailed quarter is flagged ``heavy``.
 
-Not claimed: K on the drifting record. The drift raises the record's K (the fit describes the
-mixture of a drifting and a calm process), which the stationarity flag reports; the fit does
-not leave the drifting segment out, so K's coverage and imu.yaml's K are only checked on the
-stationary scenarios.
+On the drifting record, K: where the long taus' own test fails, an identified K becomes its
+95 % upper bound (:func:`allan_ros.pipeline.stationarity.bound_long_terms`), and such bounds
+hold the calm process's K on >= 95 % of the axes (measured, long variant: 71 of 71). Not
+claimed: the coverage of the K that stays identified there (where the drift is too slow for the
+long-tau test: 1 of 31 covered; the fit does not leave the drifting segment out), nor the
+imu.yaml K of a drifting record (the bound of a mixture: up to 4.2x the truth).
 
 CI runs 2 records (6 axes) of 2 h per scenario; ``ALLAN_ROS_MONTE_CARLO=long`` runs 34
 records (102 axes).
@@ -53,9 +55,8 @@ def test_defaults_are_right_on_real_like_records(name: str) -> None:
           f"heavy {tal.heavy}")
     problems = []
     for t in TERMS3:
-        if sc.drift and t == "random_walk":
-            continue
-        if not _at_least(tal.covered[t], tal.ident[t], 0.90):
+        if not (sc.drift and t == "random_walk") and not _at_least(tal.covered[t],
+                                                                   tal.ident[t], 0.90):
             problems.append(f"{t}: 95 % interval covers {tal.covered[t]}/{tal.ident[t]}")
         if not _at_least(tal.held[t], tal.bounded[t], 0.95):
             problems.append(f"{t}: bound holds {tal.held[t]}/{tal.bounded[t]}")

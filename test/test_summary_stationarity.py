@@ -45,3 +45,36 @@ def test_no_cell_without_the_test() -> None:
         "y": {"evidence": {"stationarity": {"verdict": "not stationary", "p_value": 3e-5}}},
         "z": {"evidence": {"stationarity": {"verdict": "too short", "p_value": None}}}}}}}
     assert stationarity_cell(rep) == "not stationary (p 3e-05: gyro y)"
+
+
+def test_a_drift_in_the_long_taus_makes_k_a_bound() -> None:
+    """The first quarter drifts: where the long-tau test fails, an identified K (and ramp) is
+    the drift's and the calm process's mixture, so it becomes its 95 % upper bound, which
+    holds the calm process's K; imu.yaml then says it is a bound. A stationary record keeps
+    its identified K."""
+    from allan_ros.pipeline.stationarity import bound_long_terms
+
+    fs, n = 100.0, int(7200 * 100.0)
+    truth_k = 2e-5
+    y = generate(NoiseSpec(white=1e-3, random_walk=truth_k), fs, n, axes=3, seed=5)
+    calm = build_report({"gyro": oadev(y, fs, taus=10)}, config=AnalysisConfig(),
+                        evidence={"gyro": sample_evidence(y, fs)})
+    q = n // 4
+    y[:q] += 4e-3 * (1.0 - np.cos(np.pi * np.arange(q) / q))[:, None]
+    moved = build_report({"gyro": oadev(y, fs, taus=10)}, config=AnalysisConfig(),
+                         evidence={"gyro": sample_evidence(y, fs)})
+    for ax in ("x", "y", "z"):
+        c = calm["sensors"]["gyro"]["axes"][ax]
+        assert c["evidence"]["stationarity"]["long_tau_stationary"]
+        assert c["terms"]["random_walk"]["identifiable"]
+        m = moved["sensors"]["gyro"]["axes"][ax]
+        st = m["evidence"]["stationarity"]
+        assert st["verdict"] == "not stationary" and not st["long_tau_stationary"]
+        k = m["terms"]["random_walk"]
+        assert not k["identifiable"] and "long taus are not stationary" in k["method"]
+        assert k["value"] >= truth_k                  # the bound holds the calm process's K
+        assert m["record_advice"]["random_walk"] is None
+    status = moved["kalibr_status"]["gyroscope_random_walk"]["status"]
+    assert "bound" in status, status
+    assert bound_long_terms("unchanged", None) == "unchanged"
+    assert bound_long_terms("unchanged", {"long_tau_stationary": True}) == "unchanged"

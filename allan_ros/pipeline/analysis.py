@@ -49,6 +49,7 @@ from allan_ros.pipeline.segments import (
     stamp_resolution,
     static_segments,
 )
+from allan_ros.pipeline.stationarity import bound_long_terms, segment_agreement
 from allan_ros.pipeline.window_summary import WindowSummary, as_window_dict
 from allan_ros.report.types import AXES, Report
 from allan_ros.report.write import SCHEMA_VERSION
@@ -492,6 +493,9 @@ def _sensor_block(sensor: str, res: AllanResult, config: AnalysisConfig,
                                                  if sensor == "gyro" else None),
                                      evidence=evidence,
                                      select_model=config.model_selection)
+    if evidence is not None:    # a record whose long taus drift: K and the ramp are bounds
+        axis_fits = [bound_long_terms(f, evidence[i].stationarity if i < len(evidence)
+                                      else None) for i, f in enumerate(axis_fits)]
     dev = res.dev if res.dev.ndim == 2 else res.dev[:, None]
     lo = res.lo if res.lo.ndim == 2 else res.lo[:, None]
     hi = res.hi if res.hi.ndim == 2 else res.hi[:, None]
@@ -595,8 +599,6 @@ def sample_evidence(rate: np.ndarray, fs: float) -> list[AxisEvidence]:
     ``fs`` [Hz]): :func:`allan_ros.model.psd_evidence.evidence_of`, the stationarity and tails
     checks beside it in the report."""
     from dataclasses import replace
-
-    from allan_ros.pipeline.stationarity import segment_agreement
 
     arr = np.asarray(rate, dtype=np.float64)
     arr = arr[:, None] if arr.ndim == 1 else arr

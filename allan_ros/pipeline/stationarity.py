@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from scipy.special import gammaincc, polygamma
 
-__all__ = ["STATIONARITY_P", "segment_agreement"]
+__all__ = ["LONG_TERMS", "STATIONARITY_P", "bound_long_terms", "segment_agreement"]
 
 #: Below this combined p-value the segments disagree: the record is not stationary.
 STATIONARITY_P = 0.01
@@ -46,8 +46,10 @@ def segment_agreement(y: Any, fs: float) -> dict[str, Any]:
 
     Returns the report's per-axis ``stationarity`` block: ``verdict`` ('stationary',
     'not stationary' or 'too short'), ``p_value``, ``taus_s``, and per split (``halves``,
-    ``quarters``) the segments' Allan deviations at each tau, the statistic and p-value, and
-    ``largest_ratio``: the largest segment's AVAR over the smallest's at the tau that decides.
+    ``quarters``) the segments' Allan deviations at each tau, the statistic and p-value,
+    ``largest_ratio``: the largest segment's AVAR over the smallest's at the tau that decides,
+    and ``long_tau_stationary``: whether the long tau's tests alone pass (with the same
+    Bonferroni factor; False: :func:`bound_long_terms` applies).
     """
     y = np.asarray(y, dtype=np.float64).reshape(-1)
     y = y[np.isfinite(y)]
@@ -89,9 +91,47 @@ def segment_agreement(y: Any, fs: float) -> dict[str, Any]:
     out["p_value"] = p_all
     stationary = p_all >= STATIONARITY_P
     out["verdict"] = "stationary" if stationary else "not stationary"
+    # the long tau's two tests (ps[1], ps[3]) under the same Bonferroni factor: where they
+    # fail, a drift or a change lives in the long taus, where K and the ramp are read
+    out["long_tau_stationary"] = bool(min(1.0, len(ps) * min(ps[1], ps[3])) >= STATIONARITY_P)
     out["largest_ratio"] = worst[3]
     out["note"] = (f"halves and quarters agree (p {p_all:.2g})" if stationary else
                    f"the {worst[1]} disagree at tau {worst[2]:.3g} s (p {p_all:.2g}; AVAR "
                    f"differs up to x{worst[3]:.2f} between segments): a drift or a change "
                    "of the noise; the fit describes their mixture")
     return out
+
+
+#: the terms read at the long taus: on a record whose long taus disagree between segments
+#: (a drift, a change) their estimates describe a mixture
+LONG_TERMS = ("random_walk", "rate_ramp")
+
+
+def bound_long_terms(fit: Any, stationarity: dict[str, Any] | None) -> Any:
+    """``fit`` (a :class:`allan_ros.model.noise_model.AxisFit`) with its identified long-tau
+    terms (:data:`LONG_TERMS`) turned into their 95 % upper bounds when the stationarity test
+    says the long taus are not stationary (``long_tau_stationary`` False); else ``fit``.
+
+    Why: a drift or a noise change adds Allan variance where it lives; the estimate of K (or
+    the ramp) from the whole record is then the mixture's, above the calm process's, with an
+    interval that does not cover it (8 of 99 axes on the drifting real-like records). What
+    the record does support is a bound: the added variance cannot lower the curve, so the 95 %
+    upper bound still holds the calm process's value. imu.yaml then carries the bound and
+    says so, as for any term the record only bounds."""
+    if not stationarity or stationarity.get("long_tau_stationary", True):
+        return fit
+    from dataclasses import replace
+
+    terms = dict(fit.terms)
+    advice = dict(fit.record_advice)
+    changed = False
+    for name in LONG_TERMS:
+        t = terms.get(name)
+        if t is None or not t.identifiable or not math.isfinite(t.hi95):
+            continue
+        terms[name] = replace(t, value=t.hi95, identifiable=False,
+                              method=f"95 % upper bound: the record's long taus are not "
+                                     f"stationary (a drift or a change; {t.method})")
+        advice[name] = None         # no longer record of this kind makes it stationary
+        changed = True
+    return replace(fit, terms=terms, record_advice=advice) if changed else fit
