@@ -57,9 +57,17 @@ def test_one_piece_is_scipys_welch_and_the_offline_evidence() -> None:
         assert [ln.freq_hz for ln in live.lines] == [ln.freq_hz for ln in off.lines]
         assert live.lines[0].power == pytest.approx(off.lines[0].power, rel=1e-9)
         assert live.corner_hz == off.corner_hz and live.skirt_tau_s == off.skirt_tau_s
-        # what a spectrum cannot say: the step, the tails
-        assert live.step is None and math.isnan(live.kurtosis)
+        # float samples: no grid, live or offline; what a spectrum cannot say: the tails
+        assert live.step is None and off.step is None and math.isnan(live.kurtosis)
         assert math.isnan(live.outlier_fraction)
+    # values on a driver's grid (an LSB): the first segment gives the offline step
+    lsb = 1.527e-4
+    q = np.round(y / lsb) * lsb
+    acc_q = SpectrumAccumulator(FS, 3)
+    _feed(acc_q, q, rng, True)
+    for live, c in zip(acc_q.evidence(), range(3)):   # type: ignore[arg-type]
+        assert live.step == pytest.approx(axis_evidence(q[:, c], FS).step, rel=1e-9)
+        assert live.step == pytest.approx(lsb, rel=1e-6)
 
 
 def test_segments_never_span_two_pieces_and_memory_is_bounded() -> None:

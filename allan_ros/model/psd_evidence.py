@@ -51,7 +51,7 @@ import numpy as np
 from allan_ros.allan.edf import chi2_ppf
 
 __all__ = ["AxisEvidence", "Line", "axis_evidence", "evidence_of", "linear_detrend",
-           "spectrum_evidence", "welch_segment"]
+           "quantization_step", "spectrum_evidence", "welch_segment"]
 
 #: Robust sigmas beyond which a first difference counts as an outlier.
 OUTLIER_SIGMAS = 6.0
@@ -329,7 +329,9 @@ def skirt_tau(f: np.ndarray, s: np.ndarray, mask: np.ndarray, floor: float, band
     return float(taus[bad[-1] + 1])
 
 
-def _step(y: np.ndarray) -> float | None:
+def quantization_step(y: np.ndarray) -> float | None:
+    """The values' grid step (module docstring: every value within 1 % of a step of a common
+    grid, at most ``n / 4`` distinct values), None when they lie on no such grid."""
     vals = np.unique(y[np.isfinite(y)])
     if vals.size < 3 or vals.size > max(3, y.size // 4):
         return None
@@ -351,7 +353,7 @@ def axis_evidence(y: Any, fs: float) -> AxisEvidence:
     y = np.asarray(y, dtype=np.float64).reshape(-1)
     y = y[np.isfinite(y)]
     nan = float("nan")
-    step = _step(y)
+    step = quantization_step(y)
     if y.size < 256:
         return AxisEvidence(nan, (nan, nan), nan, (), None, step, float(fs), nan, 0.0, nan)
     f, s, segments = _welch(y, fs)
@@ -400,16 +402,17 @@ def _spectrum(f: np.ndarray, s: np.ndarray, segments: int, fs: float
                                               segments)), mean
 
 
-def spectrum_evidence(f: np.ndarray, s: np.ndarray, segments: int, fs: float
-                      ) -> AxisEvidence:
+def spectrum_evidence(f: np.ndarray, s: np.ndarray, segments: int, fs: float,
+                      step: float | None = None) -> AxisEvidence:
     """The evidence a Welch PSD alone gives (``f`` [Hz], one-sided ``s`` [u^2/Hz] the mean
     of ``segments`` Hann periodograms of :func:`welch_segment` samples, 50 % overlap): the
     lines, the white floor, the low-pass corner and the skirt, as :func:`axis_evidence` finds
-    them; no quantization step (None: Q is not refused), the tails not examined (NaN). The
-    live analyzer's evidence, from its pooled static windows
+    them; the quantization ``step`` where the caller found one (None: Q is not refused), the
+    tails not examined (NaN). The live analyzer's evidence, from its pooled static windows
     (:class:`allan_ros.pipeline.live_spectrum.SpectrumAccumulator`)."""
-    return _spectrum(np.asarray(f, dtype=np.float64), np.asarray(s, dtype=np.float64),
-                     int(segments), fs)[0]
+    ev = _spectrum(np.asarray(f, dtype=np.float64), np.asarray(s, dtype=np.float64),
+                   int(segments), fs)[0]
+    return ev if step is None else replace(ev, step=float(step))
 
 
 def evidence_of(rate: Any, fs: float) -> list[AxisEvidence]:

@@ -23,7 +23,8 @@ from allan_ros.lsm9ds1 import DriverConfig, LSM9DS1Driver, SimulatedLSM9DS1
 from allan_ros.model.synth import NoiseSpec
 from allan_ros.offline.guards import closed_stdout_exits_quietly
 from allan_ros.offline.progress import Progress
-from allan_ros.pipeline.analysis import AnalysisConfig, build_report
+from allan_ros.pipeline import live_worker
+from allan_ros.pipeline.analysis import AnalysisConfig
 from allan_ros.pipeline.streaming import StreamingAnalyzer, StreamingConfig
 from allan_ros.report.types import Report, as_report
 from allan_ros.report.write import kalibr_yaml, write_outputs
@@ -148,14 +149,16 @@ def main(argv: list[str] | None = None) -> int:
     # the fit starts past the shaping of the chip's gyro low-pass (LPF1 at this ODR), as the
     # launch file tells the live analyzer
     lowpass = min(DriverConfig(odr_hz=args.odr).gyro_cutoffs_hz)
-    report = build_report({"gyro": gyro, "accel": accel},
-                          config=AnalysisConfig(gyro_lowpass_hz=lowpass),
-                          windows=windows,
-                          input_meta={"source": "allan_demo (simulated LSM9DS1)",
-                                      "odr_hz": args.odr, "seed": args.seed,
-                                      "simulated_s": args.duration,
-                                      "truth": {"gyro": GYRO_TRUTH.__dict__,
-                                                "accel": ACCEL_TRUTH.__dict__}})
+    # the live analyzer's route: its snapshot (curves, windows, the static pieces' spectra)
+    # through the worker's fit
+    report = live_worker.fit(({"gyro": gyro, "accel": accel},
+                              AnalysisConfig(gyro_lowpass_hz=lowpass), windows,
+                              {"source": "allan_demo (simulated LSM9DS1)",
+                               "odr_hz": args.odr, "seed": args.seed,
+                               "simulated_s": args.duration,
+                               "truth": {"gyro": GYRO_TRUTH.__dict__,
+                                         "accel": ACCEL_TRUTH.__dict__},
+                               "spectra": analyzer.spectra()}))
     written = write_outputs(report, args.out)
     # the paths as the user gave --out, not resolved: the same text on every machine
     shown = {kind: args.out / Path(path).name for kind, path in written.items()}

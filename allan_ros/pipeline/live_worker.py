@@ -59,8 +59,8 @@ def fit(args: FitArgs) -> dict[str, Any]:
     blocks = meta.get("report_blocks") or {}
     spectra = meta.get("spectra") or {}
     meta = {k: v for k, v in meta.items() if k not in ("report_blocks", "spectra")}
-    evidence = {s: evidence_of_psd(f, psd, k, curves[s].fs)
-                for s, (f, psd, k) in spectra.items() if s in curves}
+    evidence = {s: evidence_of_psd(f, psd, k, curves[s].fs, steps)
+                for s, (f, psd, k, steps) in spectra.items() if s in curves}
     report = build_report(curves, config=config, windows=windows, input_meta=meta,
                           evidence=evidence or None)
     report.update(blocks)

@@ -800,15 +800,16 @@ class StreamingAnalyzer:
             rejected_implausible=int(self._counts["rejected_nan"]),
             accel_mean=tuple((self._accel_sum / used).tolist()) if used else None)
 
-    def spectra(self) -> dict[str, tuple[np.ndarray, np.ndarray, int]]:
-        """Per sensor the Welch PSD of the static pieces so far (``(f [Hz], S (bins, 3),
-        segments)``, :meth:`SpectrumAccumulator.psd`); a sensor without a full segment yet is
-        left out. A copy: the live fit's worker turns it into evidence."""
+    def spectra(self) -> dict[str, tuple[np.ndarray, np.ndarray, int, list[float | None]]]:
+        """Per sensor the Welch PSD of the static pieces so far and the values' grid steps
+        (``(f [Hz], S (bins, 3), segments, steps)``, :class:`SpectrumAccumulator`); a sensor
+        without a full segment yet is left out. A copy: the live fit's worker turns it into
+        evidence."""
         out = {}
         for sensor, acc in self._spectra.items():
             got = acc.psd()
             if got is not None:
-                out[sensor] = got
+                out[sensor] = (*got, list(acc.steps or [None] * acc.columns))
         return out
 
     def _result(self, acc: AllanAccumulator | None, confidence: float,
