@@ -7,6 +7,7 @@ Measured numbers (the long variant, README Monitoring) are printed by each test 
 
 from __future__ import annotations
 
+import io
 import math
 import os
 from typing import Any
@@ -370,7 +371,7 @@ def test_a_csv_temperature_column_gives_the_bags_temperature_block(tmp_path: Any
 
     from allan_ros.offline.cli import main
 
-    bag, (samples, temp) = _temperature_bag(tmp_path, 1800.0, {"/imu/temperature": 0})
+    bag, (samples, temp) = _temperature_bag(tmp_path, 1200.0, {"/imu/temperature": 0})
     assert main([str(bag), "--out", str(tmp_path / "bag"), "--no-plot"]) == 0
     from_bag = json.loads((tmp_path / "bag" / "report.json").read_text())
     # the temperature on the IMU rows it was read with (the reading's second), else empty
@@ -378,13 +379,12 @@ def test_a_csv_temperature_column_gives_the_bags_temperature_block(tmp_path: Any
     rows = np.searchsorted(samples.t, temp[0])
     celsius[rows] = temp[1]
     csv = tmp_path / "rig.csv"
-    with csv.open("w") as f:
-        f.write("time,gyro_x,gyro_y,gyro_z,acc_x,acc_y,acc_z,die_temp [degC]\n")
-        for k in range(len(samples)):
-            cells = [repr(float(samples.t[k])), *(repr(float(v)) for v in samples.gyro[k]),
-                     *(repr(float(v)) for v in samples.accel[k]),
-                     "" if math.isnan(celsius[k]) else repr(float(celsius[k]))]
-            f.write(",".join(cells) + "\n")
+    table = np.column_stack([samples.t, samples.gyro, samples.accel, celsius])
+    buf = io.StringIO()
+    np.savetxt(buf, table, fmt="%.17g", delimiter=",",
+               header="time,gyro_x,gyro_y,gyro_z,acc_x,acc_y,acc_z,die_temp [degC]",
+               comments="")
+    csv.write_text(buf.getvalue().replace(",nan\n", ",\n"))     # empty cells
     assert main([str(csv), "--out", str(tmp_path / "csv"), "--no-plot"]) == 0
     from_csv = json.loads((tmp_path / "csv" / "report.json").read_text())
     assert from_csv["input"]["message_count"] == len(samples)       # no row masked

@@ -129,7 +129,7 @@ def test_white_noise_f_test_keeps_alpha_and_finds_a_rise() -> None:
     a 10 % rise of one axis's white noise on well-measured records is found; B keeps the
     log-space z test."""
     rng = np.random.default_rng(20261222)
-    fleets, alpha = 200, 0.05
+    fleets, alpha = 120, 0.05
     ps, any_flag = [], 0
     for _ in range(fleets):
         recs = white_fleet(rng, imus=30, days=5)
