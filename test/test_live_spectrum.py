@@ -147,3 +147,22 @@ def test_the_live_fit_starts_past_a_skirt_where_the_offline_fit_does() -> None:
         bl = blind["sensors"]["gyro"]["axes"][ax]
         assert "evidence" not in bl
         assert bl["fit_range"]["tau_min_s"] < lv["fit_range"]["tau_min_s"]
+
+
+def test_the_worker_reuses_the_evidence_of_an_unchanged_spectrum_only() -> None:
+    from allan_ros.pipeline.live_spectrum import evidence_of_psd
+
+    rng = np.random.default_rng(9)
+    acc = SpectrumAccumulator(FS, 3)
+    acc.add(rng.standard_normal((3 * acc.nperseg, 3)), True)
+    f, s, k = acc.psd()                              # type: ignore[misc]
+    steps = [None, None, None]
+    first = live_worker._evidence("gyro", f, s, k, FS, steps)
+    assert repr(first) == repr(evidence_of_psd(f, s, k, FS, steps))
+    same = live_worker._evidence("gyro", f, s.copy(), k, FS, steps)
+    assert all(a is b for a, b in zip(same, first))  # reused, not recomputed
+    other = s.copy()
+    other *= 2.0                                     # another spectrum, same segment count
+    again = live_worker._evidence("gyro", f, other, k, FS, steps)
+    assert not any(a is b for a, b in zip(again, first))
+    assert repr(again) == repr(evidence_of_psd(f, other, k, FS, steps)) != repr(first)

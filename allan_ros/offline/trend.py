@@ -37,8 +37,9 @@ from __future__ import annotations
 
 import datetime as dt
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from scipy import stats
 
@@ -147,6 +148,11 @@ WHITE_OF = {"gyro_N": "gyro", "accel_N": "accel"}
 TAU_MATCH = 0.01
 
 
+def _same_row(a: White, b: White) -> bool:
+    """Whether two white-test rows have the same axes and taus within :data:`TAU_MATCH`."""
+    return len(a.avar) == len(b.avar) and abs(a.tau_s / b.tau_s - 1.0) <= TAU_MATCH
+
+
 def _deflate(w: White, extra: float) -> White:
     """``w`` with a log-variance ``extra`` per axis added to ``2 / nu`` (Satterthwaite)."""
     if not extra:
@@ -162,9 +168,9 @@ def pool_white(items: Sequence[White], extra: float = 0.0) -> White | None:
     if not items:
         return None
     items = [_deflate(w, extra) for w in items]
-    tau, axes = items[0].tau_s, len(items[0].avar)
-    if any(len(w.avar) != axes or abs(w.tau_s / tau - 1.0) > TAU_MATCH for w in items):
+    if not all(_same_row(w, items[0]) for w in items):
         return None
+    tau, axes = items[0].tau_s, len(items[0].avar)
     nu = [sum(w.edf[a] for w in items) for a in range(axes)]
     avar = [sum(w.edf[a] * w.avar[a] for w in items) / nu[a] for a in range(axes)]
     return White(tau, tuple(avar), tuple(nu), sum(w.records for w in items))
@@ -175,8 +181,7 @@ def white_test(latest: White, history: White, confidence: float = 0.95
     """The F test of ``latest`` against ``history`` (module docstring): ``(p, axis, factor,
     interval)`` with ``p`` Bonferroni-corrected over the axes and the white-noise factor's
     exact F interval at ``confidence``; None when the taus or axes differ."""
-    if len(latest.avar) != len(history.avar) or abs(latest.tau_s / history.tau_s - 1.0) > \
-            TAU_MATCH:
+    if not _same_row(latest, history):
         return None
     best: tuple[float, int, float] | None = None
     for a, (vl, vh) in enumerate(zip(latest.avar, history.avar)):
@@ -216,14 +221,22 @@ Series = dict[tuple[str, str], dict[str, list[tuple[dt.date, Estimate]]]]
 WhiteSeries = dict[tuple[str, str], dict[str, dict[dt.date, White]]]
 
 
+def _grouped(records: Iterable[Record], items: Callable[[Record], Mapping[str, Any]]
+             ) -> dict[tuple[str, str], dict[str, dict[dt.date, list[Any]]]]:
+    """``items(record)`` (a term's estimates, a sensor's white-test rows) of every record,
+    grouped by IMU ``(device, topic)``, key and date."""
+    raw: dict[tuple[str, str], dict[str, dict[dt.date, list[Any]]]] = {}
+    for r in records:
+        per = raw.setdefault((r.device, r.topic), {})
+        for k, v in items(r).items():
+            per.setdefault(k, {}).setdefault(r.date, []).append(v)
+    return raw
+
+
 def build_series(records: Iterable[Record]) -> Series:
     """Per IMU ``(device, topic)`` and term: ``[(date, estimate pooled over that date)]``,
     sorted by date."""
-    raw: dict[tuple[str, str], dict[str, dict[dt.date, list[Estimate]]]] = {}
-    for r in records:
-        per = raw.setdefault((r.device, r.topic), {})
-        for k, e in r.values.items():
-            per.setdefault(k, {}).setdefault(r.date, []).append(e)
+    raw = _grouped(records, lambda r: r.values)
     out: Series = {}
     for imu in sorted(raw):
         out[imu] = {}
@@ -237,11 +250,7 @@ def build_series(records: Iterable[Record]) -> Series:
 def build_white(records: Iterable[Record]) -> WhiteSeries:
     """Per IMU ``(device, topic)`` and sensor: ``{date: white-test row pooled over that
     date}`` (dates whose records' taus differ are left out)."""
-    raw: dict[tuple[str, str], dict[str, dict[dt.date, list[White]]]] = {}
-    for r in records:
-        per = raw.setdefault((r.device, r.topic), {})
-        for sensor, w in r.white.items():
-            per.setdefault(sensor, {}).setdefault(r.date, []).append(w)
+    raw = _grouped(records, lambda r: r.white)
     out: WhiteSeries = {}
     for imu, per in raw.items():
         out[imu] = {}
@@ -373,9 +382,9 @@ def _f_item(white: WhiteSeries | None, imu: tuple[str, str], term: str, latest_d
     if len(earlier) < min_history:
         return None
     history = pool_white(earlier, 4.0 * extra)
-    latest = pool_white([days[latest_date]], 4.0 * extra)
-    if history is None or latest is None:
+    if history is None:
         return None
+    latest = _deflate(days[latest_date], 4.0 * extra)
     out = white_test(latest, history)
     if out is None:
         return None

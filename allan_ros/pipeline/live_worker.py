@@ -18,6 +18,8 @@ from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from allan_ros.allan.deviations import AllanResult
 from allan_ros.pipeline.analysis import AnalysisConfig, build_report
 from allan_ros.pipeline.live_spectrum import evidence_of_psd
@@ -59,12 +61,32 @@ def fit(args: FitArgs) -> dict[str, Any]:
     blocks = meta.get("report_blocks") or {}
     spectra = meta.get("spectra") or {}
     meta = {k: v for k, v in meta.items() if k not in ("report_blocks", "spectra")}
-    evidence = {s: evidence_of_psd(f, psd, k, curves[s].fs, steps)
+    evidence = {s: _evidence(s, f, psd, k, curves[s].fs, steps)
                 for s, (f, psd, k, steps) in spectra.items() if s in curves}
     report = build_report(curves, config=config, windows=windows, input_meta=meta,
                           evidence=evidence or None)
     report.update(blocks)
     return report
+
+
+#: the last spectrum's evidence per sensor, kept by the worker (a process or a thread lives as
+#: long as the node): the spectrum changes with a new segment (every half segment of samples,
+#: 34 s at the default segment), the fit comes every ``publish_period_s``, and the evidence of
+#: a 2^16-bin spectrum costs 0.7 s per sensor (running median and skirt on 32 769 bins)
+_EVIDENCE: dict[str, tuple[Any, ...]] = {}
+
+
+def _evidence(sensor: str, f: Any, psd: Any, segments: int, fs: float,
+              steps: Any) -> list[Any]:
+    """:func:`evidence_of_psd`, reused while the spectrum is the very one it was made of."""
+    key = (segments, fs, tuple(steps))
+    got = _EVIDENCE.get(sensor)
+    if got is not None and got[0] == key and np.array_equal(got[1], psd) \
+            and np.array_equal(got[2], f):
+        return list(got[3])
+    ev = evidence_of_psd(f, psd, segments, fs, steps)
+    _EVIDENCE[sensor] = (key, psd, f, tuple(ev))
+    return ev
 
 
 def plot_png(report: Mapping[str, Any]) -> bytes | None:
