@@ -30,7 +30,10 @@ from _common import direct_loop  # noqa: E402
 
 from allan_ros.allan import deviations as allan
 from allan_ros.allan import noise_ident  # noqa: E402
-from allan_ros.allan.edf import _kind_edf, confidence_bounds  # noqa: E402
+from allan_ros.allan.confidence import confidence_bounds  # noqa: E402
+from allan_ros.allan.edf_array import kind_edf  # noqa: E402
+from allan_ros.allan.phase import phase_from  # noqa: E402
+from allan_ros.allan.taus import tau_grid  # noqa: E402
 
 
 def rates(n: int, axes: int, fs: float, seed: int) -> np.ndarray:
@@ -87,8 +90,8 @@ def phases(rate: np.ndarray, fs: float) -> dict[str, float]:
     """One more oadev-equivalent run split into its phases (the calls oadev makes)."""
     out = {}
     t0 = time.perf_counter()
-    x = allan._phase_from(rate, fs, "rate")
-    m = allan.tau_grid(rate.shape[0], fs, "all")
+    x = phase_from(rate, fs, "rate")
+    m = tau_grid(rate.shape[0], fs, "all")
     out["integrate"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     var, cnt = allan._variances("oadev", x, m, fs)
@@ -97,7 +100,7 @@ def phases(rate: np.ndarray, fs: float) -> dict[str, float]:
     ident = noise_ident.ident_sums(x, noise_ident.ident_points(m))
     out["identification sums"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    _, edf = noise_ident.identify(_kind_edf("oadev", x.shape[0], True), ident, cnt, m)
+    _, edf = noise_ident.identify(kind_edf("oadev", x.shape[0], True), ident, cnt, m)
     out["rule + Greenhall EDF"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     confidence_bounds(np.sqrt(np.maximum(var, 0.0)), edf, 0.683)
@@ -125,7 +128,7 @@ def main() -> None:
     t_ours = float(np.median(times))
     c_ours = float(np.median(cpus))
     ms = res.m
-    x = allan._phase_from(rate, args.fs, "rate")
+    x = phase_from(rate, args.fs, "rate")
     c_direct: list = []
     t_direct = timed_direct(x, ms, direct_loop, lambda m: args.n - 2 * m, cpu=c_direct)
     print(f"oadev(taus='all') on {args.n:,} x {args.axes}: {ms.size:,} taus")
@@ -142,7 +145,7 @@ def main() -> None:
         t0, c0 = time.perf_counter(), time.process_time()
         got = getattr(allan, kind)(r, args.fs, taus="all")
         t_k, c_k = time.perf_counter() - t0, time.process_time() - c0
-        xk = allan._phase_from(r, args.fs, "rate")
+        xk = phase_from(r, args.fs, "rate")
         c_d: list = []
         if kind == "mdev":
             t_d = timed_direct(xk, got.m, direct_mod_loop, lambda m: args.n_other - 3 * m,

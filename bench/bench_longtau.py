@@ -30,9 +30,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from allan_ros.allan import deviations as allan  # noqa: E402
+from allan_ros import allan  # noqa: E402
 from allan_ros.allan import theo, total  # noqa: E402
-from allan_ros.allan.deviations import AllanResult  # noqa: E402
+from allan_ros.allan.result import AllanResult  # noqa: E402
 
 
 def _data(n: int, c: int, seed: int = 29) -> np.ndarray:

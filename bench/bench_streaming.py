@@ -25,7 +25,8 @@ import numpy as np
 from _common import rss_mb
 
 from allan_ros.pipeline.pooling import accumulator_bytes
-from allan_ros.pipeline.streaming import StreamingAnalyzer, StreamingConfig
+from allan_ros.pipeline.streaming import StreamingAnalyzer
+from allan_ros.pipeline.streaming_types import StreamingConfig
 
 BASE_RSS = 0.0
 FS = 952.0

@@ -20,7 +20,8 @@ import time
 import numpy as np
 from _common import rss_mb
 
-from allan_ros.pipeline.streaming import StreamingAnalyzer, StreamingConfig
+from allan_ros.pipeline.streaming import StreamingAnalyzer
+from allan_ros.pipeline.streaming_types import StreamingConfig
 
 FS = 952.0
 BLOCK_S = 100.0

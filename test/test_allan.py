@@ -13,9 +13,12 @@ import math
 import numpy as np
 import pytest
 
-from allan_ros.allan import deviations as allan
+from allan_ros import allan
 from allan_ros.allan import noise_ident
-from allan_ros.allan.deviations import AllanResult
+from allan_ros.allan.phase import BLOCK, _integrate_demeaned, phase_from
+from allan_ros.allan.result import AllanResult
+from allan_ros.allan.sums import mod_sumsq
+from allan_ros.allan.taus import _n_terms
 
 at = pytest.importorskip("allantools")
 ci = pytest.importorskip("allantools.ci")
@@ -44,7 +47,7 @@ def power_law_rate(alpha: int, n: int, seed: int) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("kind", allan.KINDS)
 def test_every_estimator_documents_its_parameters(kind: str) -> None:
-    # one shared text (allan._ESTIMATOR_DOC) after each estimator's own summary
+    # one shared text (deviations._ESTIMATOR_DOC) after each estimator's own summary
     doc = fn(kind).__doc__ or ""
     assert doc.index("Parameters") > 0 and "Raises" in doc
     for name in ("data", "fs", "taus", "data_type", "noise_type", "confidence", "axis"):
@@ -171,12 +174,12 @@ def test_36_million_samples_stable() -> None:
     ref2 = float(np.dot(d2, d2))
     del d1, d2
     y += 1e4 * sigma
-    x = allan._phase_from(y[:, None], fs, "rate")
+    x = phase_from(y[:, None], fs, "rate")
     del y
     s, cnt = allan.oavar_sums(x, np.array([1, 2]))
     assert cnt.tolist() == [n - 1, n - 3]
     np.testing.assert_allclose(s[:, 0] * fs**2, [ref1, ref2], rtol=1e-9)
-    sm, nm = allan._mod_sumsq(x[:, 0], 1)          # MVAR(m=1) = AVAR(m=1)
+    sm, nm = mod_sumsq(x[:, 0], 1)          # MVAR(m=1) = AVAR(m=1)
     assert nm == n - 1
     assert sm * fs**2 == pytest.approx(ref1, rel=1e-9)
     # and the public path on the same record agrees with the sums
@@ -189,10 +192,10 @@ def test_blocked_integration_matches_extended_precision() -> None:
     # the integrated record equals the extended-precision one up to a linear trend (the mean
     # is only representable to an ulp; a linear phase term is annihilated by every estimator)
     rng = np.random.default_rng(5)
-    for n in (3 * allan._BLOCK + 123, 10):
+    for n in (3 * BLOCK + 123, 10):
         v = rng.standard_normal(n) + 1e3
         out = np.empty(n)
-        allan._integrate_demeaned(v, 0.01, out)
+        _integrate_demeaned(v, 0.01, out)
         vl = v.astype(np.longdouble)
         ref = np.cumsum((vl - vl.mean()) * np.longdouble(0.01)).astype(np.float64)
         k = np.arange(n)
@@ -452,7 +455,7 @@ def test_freq_is_rate_data() -> None:
 @pytest.mark.parametrize("n", [40, 41, 42, 43, 1000])
 def test_tau_grid_last_m_has_two_terms(kind: str, n: int) -> None:
     m = allan.tau_grid(n, 1.0, "all", kind=kind)
-    nt = allan._n_terms(kind, n + 1, np.array([m[-1], m[-1] + 1]))
+    nt = _n_terms(kind, n + 1, np.array([m[-1], m[-1] + 1]))
     assert nt[0] >= 2 and nt[1] < 2
     r = fn(kind)(np.random.default_rng(n).standard_normal(n), 1.0, taus="all")
     assert r.m[-1] == m[-1] and r.n[-1] >= 2
@@ -485,7 +488,7 @@ def test_oadev_from_sums_equals_oadev() -> None:
     y = rng.standard_normal((5000, 3))
     fs = 100.0
     r = allan.oadev(y, fs, taus="octave", noise_type=0)
-    x = allan._phase_from(y, fs, "rate")
+    x = phase_from(y, fs, "rate")
     s, cnt = allan.oavar_sums(x, r.m)
     rs = allan.oadev_from_sums(fs, r.m, s, cnt, n_samples=5000, alpha=0)
     assert rs.kind == "oadev" and rs.fs == fs
@@ -629,7 +632,8 @@ def test_vectorised_edf_equals_the_scalar_greenhall_edf() -> None:
     few-degrees-of-freedom BasicSum on arrays; it equals greenhall_edf at every m, every
     kind and noise type, through all of its branches (J <= 100, r > d + 1, r <= d + 1, the
     Taylor form of alpha = 1 for F' > 1e3)."""
-    from allan_ros.allan.edf import KIND_INFO, _edf_for, _edf_many
+    from allan_ros.allan.edf import KIND_INFO, edf_for
+    from allan_ros.allan.edf_array import _edf_many
 
     for kind, (d, _, _) in KIND_INFO.items():
         for n in (1000, 100_000):
@@ -641,7 +645,7 @@ def test_vectorised_edf_equals_the_scalar_greenhall_edf() -> None:
                 if alpha + 2 * d <= 1:
                     continue
                 try:
-                    ref = np.array([_edf_for(kind, alpha, int(m), n) for m in ms])
+                    ref = np.array([edf_for(kind, alpha, int(m), n) for m in ms])
                 except ValueError:  # no Greenhall table entry: both raise
                     with pytest.raises(ValueError):
                         _edf_many(kind, alpha, ms, n)
@@ -651,11 +655,11 @@ def test_vectorised_edf_equals_the_scalar_greenhall_edf() -> None:
 
 
 def test_chi2_ppf_is_scipy_stats_chi2_ppf() -> None:
-    """edf.chi2_ppf (scipy.special, once per distinct EDF, threads for many) gives the
+    """confidence.chi2_ppf (scipy.special, once per distinct EDF, threads for many) gives the
     numbers of scipy.stats.chi2.ppf, for scalars, shapes and repeated values."""
     from scipy import stats
 
-    from allan_ros.allan.edf import chi2_ppf
+    from allan_ros.allan.confidence import chi2_ppf
 
     rng = np.random.default_rng(5)
     many = np.concatenate([rng.uniform(0.5, 2.0, 40_000), rng.uniform(2.0, 1e6, 40_000)])
@@ -670,7 +674,8 @@ def test_chi2_ppf_is_scipy_stats_chi2_ppf() -> None:
 def test_vectorised_edf_of_sampled_phase_and_unique_sorted() -> None:
     """The array EDF with ``sampled=True`` (F' = inf for frequency noise at every m: rate
     data) equals the scalar function; unique_sorted is np.unique of integers."""
-    from allan_ros.allan.edf import KIND_INFO, _edf_for, _edf_many
+    from allan_ros.allan.edf import KIND_INFO, edf_for
+    from allan_ros.allan.edf_array import _edf_many
     from allan_ros.base.unique import unique_sorted
 
     n = 20_000
@@ -679,7 +684,7 @@ def test_vectorised_edf_of_sampled_phase_and_unique_sorted() -> None:
         for alpha in (1, 0, -1, -2):
             if alpha + 2 * d <= 1:
                 continue
-            ref = np.array([_edf_for(kind, alpha, int(m), n, True) for m in ms])
+            ref = np.array([edf_for(kind, alpha, int(m), n, True) for m in ms])
             np.testing.assert_allclose(_edf_many(kind, alpha, ms, n, True), ref, rtol=1e-13,
                                        atol=0)
     rng = np.random.default_rng(2)
@@ -695,13 +700,14 @@ def test_interpolated_few_dof_edf_is_within_1e_6_of_the_exact_algorithm(monkeypa
     overlapping kinds) interpolates Greenhall's BasicSum between its non-analytic points; the
     EDF stays within rel. 1e-6 of the exact BasicSum at every m (measured: <= 1e-7, the
     polynomial types to rounding), for every overlapping kind and noise type."""
-    from allan_ros.allan import edf as E
+    from allan_ros.allan import edf_array as E
+    from allan_ros.allan.edf import KIND_INFO
 
     calls = []
-    cheb = E._cheb_pieces
-    monkeypatch.setattr(E, "_cheb_pieces", lambda *a, **k: calls.append(1) or cheb(*a, **k))
+    cheb = E.cheb_pieces
+    monkeypatch.setattr(E, "cheb_pieces", lambda *a, **k: calls.append(1) or cheb(*a, **k))
     for n in (100_001, 30_000):
-        for kind, (d, overlapping, _) in E.KIND_INFO.items():
+        for kind, (d, overlapping, _) in KIND_INFO.items():
             if not overlapping:
                 continue
             ms = np.arange(1, (n - 1) // (d + 1 if kind != "oadev" else 2) + 1)
@@ -759,9 +765,9 @@ def test_one_log_grid_rule_behind_tau_grid_and_m_grid() -> None:
 def test_repeated_long_taus_keep_the_exact_edf() -> None:
     """Many rows at one long tau (explicit taus repeated, a given noise type) reach the
     interpolated few-degrees-of-freedom branch as one distinct r: the exact EDF, finite bounds."""
-    from allan_ros.allan.edf import _edf_for
+    from allan_ros.allan.edf import edf_for
 
     x = np.random.default_rng(0).standard_normal((20_000, 2))
     r = allan.oadev(x, 1.0, taus=np.full(300, 9000.0), noise_type=0)
-    np.testing.assert_allclose(r.edf, _edf_for("oadev", 0, 9000, 20_001, True), rtol=1e-13)
+    np.testing.assert_allclose(r.edf, edf_for("oadev", 0, 9000, 20_001, True), rtol=1e-13)
     assert np.all(np.isfinite(r.lo)) and np.all(np.isfinite(r.hi))

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from allan_ros.allan import deviations as allan
+from allan_ros import allan
 
 KINDS = ("adev", "oadev", "mdev", "hdev", "ohdev", "tdev")
 

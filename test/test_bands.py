@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 from power_law import phase, power_law, true_avar
 
-from allan_ros.allan import deviations as allan
+from allan_ros import allan
 from allan_ros.allan import noise_ident
+from allan_ros.allan.edf_array import kind_edf
 from allan_ros.pipeline.pooling import pooled_oavar
 
 # the long Monte Carlo runs by hand (its figures are the README's tables); CI runs the short one
@@ -135,7 +136,7 @@ def test_few_spans_do_not_read_white_fm_as_phase_noise() -> None:
                     confidence=0.95)
     last = r.m > 360000 / 16
     assert np.all(r.alpha[last] <= 0), r.alpha[last]
-    white_fm = allan._kind_edf("oadev", 360001, False)(0, r.m[last])
+    white_fm = kind_edf("oadev", 360001, False)(0, r.m[last])
     assert np.all(r.edf[last] <= white_fm * (1 + 1e-9)), (r.edf[last], white_fm)
 
 

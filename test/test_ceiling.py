@@ -17,8 +17,8 @@ import pytest
 import yaml
 from real_like import SCENARIOS, record
 
+from allan_ros.allan.confidence import chi2_ppf
 from allan_ros.allan.deviations import oadev
-from allan_ros.allan.edf import chi2_ppf
 from allan_ros.model.ceiling import CEILING_ALPHA, CEILING_MARGIN, term_ceilings
 from allan_ros.model.fit import TERMS, _basis
 from allan_ros.pipeline.analysis import AnalysisConfig, build_report

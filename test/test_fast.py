@@ -234,7 +234,7 @@ def test_bad_arguments(x: np.ndarray, m: np.ndarray) -> None:
 
 def test_oadev_all_taus_uses_the_fast_engine_and_matches_direct(monkeypatch) -> None:
     """allan.oadev(taus='all') goes through oavar_sums_fast and equals the direct loop."""
-    from allan_ros.allan import deviations as allan
+    from allan_ros import allan
     from allan_ros.allan import fast
 
     rng = np.random.default_rng(11)
@@ -262,7 +262,7 @@ def test_two_level_autocorrelation_matches_plain_fft() -> None:
     """The blocked (2-D) autocorrelation of long records equals the zero-padded FFT one."""
     import scipy.fft as sfft
 
-    from allan_ros.allan.fast_kernels import _AC_BLOCK, _autocorr_blocked
+    from allan_ros.allan.fast_primitives import _AC_BLOCK, _autocorr_blocked
 
     rng = np.random.default_rng(71)
     for n in (3 * _AC_BLOCK, 3 * _AC_BLOCK + 17, 5 * _AC_BLOCK - 1):
@@ -281,7 +281,7 @@ def test_two_level_autocorrelation_short_lags_and_many_row_chunks(monkeypatch) -
     """Lags up to a cut well below n (shorter FFT along the blocks), with the block spectra
     computed in several chunks of rows (small blocks) and a partial last block; also on the
     scipy path (numpy < 2 has no FFT out=)."""
-    from allan_ros.allan import fast_kernels as fast
+    from allan_ros.allan import fast_primitives as fast
 
     monkeypatch.setattr(fast, "_AC_BLOCK", 64)
     monkeypatch.setattr(fast, "_AC_CHUNK", 64 * 7)  # 7 rows per chunk
@@ -316,19 +316,20 @@ def test_long_record_whole_form_and_bound() -> None:
 
 def test_chunked_detrend_and_uncached_basis(monkeypatch) -> None:
     """The chunked line removal of long rows (forced on short ones) stays exact."""
-    from allan_ros.allan import fast_kernels
+    from allan_ros.allan import fast_primitives
 
-    monkeypatch.setattr(fast_kernels, "_BASIS_CACHE_MAX", 1 << 10)
+    monkeypatch.setattr(fast_primitives, "_BASIS_CACHE_MAX", 1 << 10)
     for kind, seed in [("white_bias", 91), ("ramp", 92), ("random_walk", 93)]:
         check_all_m(make(kind, 9000, 1, seed)[:, 0])
 
 
 def test_many_batches_spectrum_summation_levels(monkeypatch) -> None:
     """Tiny batches: the cross spectra of many batches are summed over several levels."""
-    from allan_ros.allan import fast, fast_kernels
+    from allan_ros.allan import fast, fast_kernels, fast_primitives
 
     monkeypatch.setattr(fast, "_BATCH", 1 << 9)
     monkeypatch.setattr(fast_kernels, "_BATCH", 1 << 9)
+    monkeypatch.setattr(fast_primitives, "_BATCH", 1 << 9)
     x = make("flicker", 30_000, 2, 95)
     ms = np.arange(1, 15_000)
     s, _, bound, direct, _ = _fast_impl(x, ms, fallback=False, force="fast")
@@ -385,7 +386,7 @@ def test_longdouble_prefix_sums_of_squares_and_their_bound() -> None:
     whole-record form is below u E (it was ~1700 u E in float64)."""
     from fractions import Fraction
 
-    from allan_ros.allan.fast_kernels import _U, _U_LD, _prefix_sq_at
+    from allan_ros.allan.fast_primitives import _U, _U_LD, _prefix_sq_at
 
     rng = np.random.default_rng(101)
     n = 3000
@@ -412,7 +413,7 @@ def test_per_m_head_bound_is_valid_and_tighter() -> None:
     """Blocked dot-product head sums with the per-m energies sum_{i<2m} z_i^2 (AM-GM)."""
     from fractions import Fraction
 
-    from allan_ros.allan.fast_kernels import _heads
+    from allan_ros.allan.fast_primitives import _heads
 
     rng = np.random.default_rng(102)
     z = np.cumsum(rng.standard_normal((1, 4000)), axis=1)
@@ -500,7 +501,8 @@ def test_junction_identity_exact_and_within_bound() -> None:
     within the returned bound, under a large bias and slope (lines differ between blocks)."""
     from fractions import Fraction
 
-    from allan_ros.allan.fast_kernels import _LD, _detrend_rows, _junctions
+    from allan_ros.allan.fast_kernels import _LD, _junctions
+    from allan_ros.allan.fast_primitives import _detrend_rows
 
     rng = np.random.default_rng(111)
     big_k, m_hi = 64, 8
@@ -528,10 +530,10 @@ def test_junction_identity_exact_and_within_bound() -> None:
 def test_blocked_band_needs_two_head_sums_per_row(monkeypatch) -> None:
     """Only the first block's head and the last block's tail are dot products, however many
     blocks and batches; the junctions telescope (and the result stays within its bound)."""
-    from allan_ros.allan import fast, fast_kernels
+    from allan_ros.allan import fast, fast_kernels, fast_primitives
 
     calls = []
-    real = fast_kernels._heads
+    real = fast_primitives._heads
 
     def spy(z, ms, e_pref=None):
         calls.append(z.shape[0])

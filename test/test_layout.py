@@ -25,12 +25,7 @@ LAYERS = ("base", "io", "allan", "model", "lsm9ds1", "report", "pipeline", "moni
 UPWARD_ALLOWED: dict[tuple[str, str], str] = {}
 
 #: module circles (strongly connected sets), each with why it is still there
-CIRCLES_ALLOWED: dict[frozenset[str], str] = {
-    frozenset({"allan_ros.allan", "allan_ros.allan.deviations", "allan_ros.allan.total",
-               "allan_ros.allan.theo", "allan_ros.allan.theo_h"}):
-        "deviations' long-tau wrappers (totdev ... theoh) call back into total/theo/theo_h, "
-        "which use AllanResult; the face alone should offer them",
-}
+CIRCLES_ALLOWED: dict[frozenset[str], str] = {}
 
 #: private names imported across subpackages: (importer, "module:name"), each with why
 PRIVATE_ALLOWED: dict[tuple[str, str], str] = {}
@@ -39,28 +34,17 @@ MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 80
 
 #: modules over MAX_MODULE_LINES, each with why it is not split yet
-BIG_MODULES: dict[str, str] = {
-    "allan_ros/allan/deviations.py": "six estimators and their sums (the engines want a module)",
-    "allan_ros/allan/edf.py": "Greenhall's EDF and the Howe tables in one place",
-    "allan_ros/allan/fast_kernels.py": "the FFT kernels of fast.py, split once already",
-    "allan_ros/io/mcap_fast.py": "the fast MCAP reader (being tuned for speed)",
-    "allan_ros/pipeline/analysis.py": "analyze and build_report's stages; the report assembly "
-                                      "wants a module of its own",
-    "allan_ros/lsm9ds1/driver.py": "the driver: init, FIFO drain, scaling, stamps",
-    "allan_ros/lsm9ds1/sim.py": "the register-level chip model (being edited for monitoring)",
-    "allan_ros/model/noise_model.py": "fit_axis and its terms (being edited for real-IMU fits)",
-    "allan_ros/nodes/analyzer_node.py": "the analyzer node (being edited for monitoring and CPU)",
-    "allan_ros/pipeline/streaming.py": "the live accumulator and its segment tracking",
-}
+BIG_MODULES: dict[str, str] = {}
 
 #: functions over MAX_FUNCTION_LINES (body, docstring excluded), each with why
 BIG_FUNCTIONS: dict[str, str] = {
-    "allan_ros/allan/fast_kernels.py:_block_band": "one tuned kernel (speed work)",
-    "allan_ros/allan/fast_kernels.py:_whole_form": "one tuned kernel (speed work)",
-    "allan_ros/io/mcap_fast.py:_scan_file": "the fast reader's scan loop (speed work)",
-    "allan_ros/io/ros1_salvage.py:_scan": "the ROS 1 record scan loop",
-    "allan_ros/model/noise_model.py:fit_axis": "god function (being edited for real-IMU fits)",
-    "allan_ros/offline/cli.py:build_parser": "one add_argument per option",
+    "allan_ros/allan/fast_kernels.py:_block_band":
+        "one FFT kernel with its error bound: its stages share the block's buffers, split "
+        "they would copy them (the engine's hot loop)",
+    "allan_ros/allan/fast_kernels.py:_whole_form":
+        "one FFT kernel with its error bound, the whole-record form (same reason)",
+    "allan_ros/io/mcap_fast.py:_scan_file":
+        "the MCAP scan loop: one pass over the opcodes with local state, the reader's hot loop",
 }
 
 

@@ -16,7 +16,8 @@ from allan_ros.pipeline import live_worker
 from allan_ros.pipeline.analysis import AnalysisConfig, analyze
 from allan_ros.pipeline.live_spectrum import SpectrumAccumulator
 from allan_ros.pipeline.pooling import accumulator_bytes
-from allan_ros.pipeline.streaming import StreamingAnalyzer, StreamingConfig
+from allan_ros.pipeline.streaming import StreamingAnalyzer
+from allan_ros.pipeline.streaming_types import StreamingConfig
 
 FS = 100.0
 #: a two-tap FIR whose -3 dB point lies past Nyquist (test_evidence's skirted sensor)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_cli import make_samples, run
 
-from allan_ros.allan import deviations as allan
+from allan_ros import allan
 from allan_ros.pipeline import long_tau
 from allan_ros.pipeline.analysis import AnalysisConfig, analyze
 from allan_ros.report import plot

@@ -178,7 +178,8 @@ def test_a_short_filtered_record_keeps_its_white_noise_out_of_a_gauss_markov_ter
     from allan_ros.model.synth import NoiseSpec
     from allan_ros.pipeline.analysis import AnalysisConfig, build_report
     from allan_ros.pipeline.segments import DetectorConfig
-    from allan_ros.pipeline.streaming import StreamingAnalyzer, StreamingConfig
+    from allan_ros.pipeline.streaming import StreamingAnalyzer
+    from allan_ros.pipeline.streaming_types import StreamingConfig
 
     bad = []
     for seed in range(12):

@@ -17,7 +17,6 @@ from reference_helpers import direct_oavar
 
 from allan_ros.allan.deviations import oadev
 from allan_ros.model.noise_model import (
-    KALIBR_COMMENTS,
     TERMS,
     UNITS,
     approx_edf,
@@ -29,6 +28,7 @@ from allan_ros.model.noise_model import (
 )
 from allan_ros.model.outputs import axis_fit_to_dict, datasheet_units, discrete_time, kalibr_block
 from allan_ros.model.synth import NoiseSpec, gauss_markov_avar, generate
+from allan_ros.report.kalibr import KALIBR_KEYS
 
 FLOOR = 2.0 * math.log(2.0) / math.pi
 
@@ -221,7 +221,7 @@ def test_kalibr_block_max_and_mean() -> None:
     # update_rate to the ppm the stamps support, not a fit's float noise
     assert kalibr_block(gf, af, 10.000000000009095)["update_rate"] == 10.0
     assert kalibr_block(gf, af, 9.862000011794645)["update_rate"] == 9.862
-    assert set(KALIBR_COMMENTS) >= {k for k in kmax if k not in ("notes", "status")}
+    assert set(KALIBR_KEYS) >= {k for k in kmax if k not in ("notes", "status")}
     with pytest.raises(ValueError):
         kalibr_block(gf, af, 100.0, mode="median")
     with pytest.raises(ValueError):
@@ -429,7 +429,7 @@ def test_goodness_of_fit_flags_a_curve_that_is_not_the_model() -> None:
 def test_plotted_model_is_the_fitted_curve_even_where_terms_are_bounds() -> None:
     # the dotted model line is the ML fit (every term at its estimate); an upper bound is not
     # part of the curve, and dropping an unidentified estimate would draw a line below the data
-    from allan_ros.report.plot import model_avar as plot_model
+    from allan_ros.report.model_curve import fitted_avar as plot_model
 
     fit = _exact_fit(white_noise=2e-4, random_walk=1e-5)
     d = axis_fit_to_dict(fit, "gyro")["terms"]

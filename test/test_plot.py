@@ -118,7 +118,7 @@ def test_a_gauss_markov_term_is_in_the_model_line_and_on_the_plot() -> None:
     from scipy.signal import lfilter
 
     from allan_ros.model.ieee952 import gauss_markov_avar
-    from allan_ros.report.plot import model_avar
+    from allan_ros.report.model_curve import fitted_avar
 
     fs, n, corr, sigma = 20.0, 72_000, 20.0, 2e-3
     rng = np.random.default_rng(1)
@@ -134,9 +134,9 @@ def test_a_gauss_markov_term_is_in_the_model_line_and_on_the_plot() -> None:
     term = ident[0]["terms"]["gauss_markov"]
     tau = np.geomspace(0.05, 1000.0, 40)
     without = {k: v for k, v in ident[0]["terms"].items() if k != "gauss_markov"}
-    want = model_avar(without, tau) + gauss_markov_avar(
+    want = fitted_avar(without, tau) + gauss_markov_avar(
         tau, term["estimate"], term["correlation_time_s"]["estimate"])
-    np.testing.assert_allclose(model_avar(ident[0]["terms"], tau), want, rtol=1e-12)
+    np.testing.assert_allclose(fitted_avar(ident[0]["terms"], tau), want, rtol=1e-12)
     box = values_text(rep["sensors"]["gyro"])
     lines = [s for s in box.splitlines() if "Gauss-Markov sigma" in s]
     assert len(lines) == len(ident)

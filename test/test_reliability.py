@@ -56,7 +56,8 @@ from allan_ros.lsm9ds1.sim import SimulatedLSM9DS1
 from allan_ros.model.synth import NoiseSpec
 from allan_ros.pipeline.pooling import pooled_oavar
 from allan_ros.pipeline.segments import DetectorConfig, static_segments
-from allan_ros.pipeline.streaming import StopEvent, StreamingAnalyzer, StreamingConfig
+from allan_ros.pipeline.streaming import StreamingAnalyzer
+from allan_ros.pipeline.streaming_types import StopEvent, StreamingConfig
 from allan_ros.report.write import safe_join, safe_name, write_outputs
 
 ROOT = Path(__file__).resolve().parents[1]

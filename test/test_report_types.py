@@ -19,7 +19,8 @@ from allan_ros.base.samples import ImuSamples
 from allan_ros.model.synth import NoiseSpec, generate
 from allan_ros.pipeline import live_worker
 from allan_ros.pipeline.analysis import AnalysisConfig, analyze, build_report
-from allan_ros.pipeline.streaming import StreamingAnalyzer, StreamingConfig
+from allan_ros.pipeline.streaming import StreamingAnalyzer
+from allan_ros.pipeline.streaming_types import StreamingConfig
 from allan_ros.report import types as report_types
 from allan_ros.report.types import Report
 from allan_ros.report.write import report_json

@@ -8,17 +8,13 @@ import numpy as np
 import pytest
 from curve_helpers import assert_same_curve
 
-from allan_ros.allan import deviations as allan
+from allan_ros import allan
 from allan_ros.allan import noise_ident
 from allan_ros.base.samples import ImuSamples
 from allan_ros.pipeline.pooling import AllanAccumulator, accumulator_bytes, m_grid, pooled_oavar
 from allan_ros.pipeline.segments import DetectorConfig, static_segments
-from allan_ros.pipeline.streaming import (
-    RateChangeEvent,
-    StopEvent,
-    StreamingAnalyzer,
-    StreamingConfig,
-)
+from allan_ros.pipeline.streaming import StreamingAnalyzer
+from allan_ros.pipeline.streaming_types import RateChangeEvent, StopEvent, StreamingConfig
 
 G = 9.80665
 

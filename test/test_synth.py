@@ -17,7 +17,7 @@ from allan_ros.model.synth import (
     flicker_components,
     gauss_markov_avar,
     generate,
-    model_avar,
+    spec_avar,
 )
 
 FLOOR = 2.0 * np.log(2.0) / np.pi
@@ -107,7 +107,7 @@ def test_flicker_weights_analytic_floor() -> None:
     for fs in (10.0, 100.0, 1000.0):
         lo, hi = default_bias_band(fs)
         tau = np.geomspace(lo, hi, 200)
-        ratio = model_avar(tau, NoiseSpec(bias_instability=1.0), fs) / FLOOR
+        ratio = spec_avar(tau, NoiseSpec(bias_instability=1.0), fs) / FLOOR
         assert np.all(np.abs(ratio - 1.0) < 0.015), (fs, ratio.min(), ratio.max())
     T, sig = flicker_components(3.0, 100.0, (1.0, 100.0))
     assert T[0] == pytest.approx(1.0 / 50) and T[-1] == pytest.approx(1500.0)
@@ -166,7 +166,7 @@ def test_combined_matches_model() -> None:
     spec = NoiseSpec(white=1e-3, bias_instability=3e-5, random_walk=2e-6, quantization=2e-5)
     x = generate(spec, fs, 360_000, axes=1, seed=11)[:, 0]
     m = np.array([1, 10, 100, 1000, 10000])
-    ratio = oavar(x, fs, m) / model_avar(m / fs, spec)
+    ratio = oavar(x, fs, m) / spec_avar(m / fs, spec)
     assert np.all(np.abs(ratio[:4] - 1.0) < 0.15), ratio
     assert abs(ratio[4] - 1.0) < 0.6, ratio
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_allan_reference import phase_dat
 
-from allan_ros.allan import deviations as allan
+from allan_ros import allan
 from allan_ros.allan import theo, theo_h
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from test_allan_reference import nbs14_1000, phase_dat
 
-from allan_ros.allan import deviations as allan
+from allan_ros import allan
 from allan_ros.allan import theo, theo_lag, total
 
 # Stable32 1.60, PHASE.DAT, octave taus: (AF, #, alpha, Min Sigma, Sigma, Max Sigma); the

@@ -147,14 +147,8 @@ from allan_ros.allan._fft_base import (
     _U,
     _copy,
 )
-from allan_ros.allan.fast_kernels import (
-    _block_band,
-    _block_geometry,
-    _cumsum_depth,
-    _detrend_rows,
-    _direct_rows,
-    _whole_form,
-)
+from allan_ros.allan.fast_kernels import _block_band, _block_geometry, _whole_form
+from allan_ros.allan.fast_primitives import _cumsum_depth, _detrend_rows, _direct_rows
 
 __all__ = ["oavar_sums_fast"]
 

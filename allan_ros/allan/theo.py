@@ -63,9 +63,10 @@ from typing import Any
 
 import numpy as np
 
-from allan_ros.allan import theo_lag
+import allan_ros.allan.theo_lag as theo_lag
 from allan_ros.allan._fft_base import _MAX_THREADS
-from allan_ros.allan.deviations import AllanResult, phase_record
+from allan_ros.allan.phase import phase_record
+from allan_ros.allan.result import AllanResult
 from allan_ros.allan.taus import TauSpec
 from allan_ros.allan.total import EdfFn, long_grid, make_result
 from allan_ros.base.validate import check_fs

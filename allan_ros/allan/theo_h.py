@@ -34,7 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from allan_ros.allan.deviations import AllanResult, oadev, oavar_sums, phase_record
+from allan_ros.allan.deviations import oadev
+from allan_ros.allan.phase import phase_record
+from allan_ros.allan.result import AllanResult
+from allan_ros.allan.sums import oavar_sums
 from allan_ros.allan.taus import TauSpec
 from allan_ros.allan.theo import theo1, theo1_sums
 from allan_ros.base.validate import check_fs

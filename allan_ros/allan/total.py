@@ -5,7 +5,7 @@ freedom there, by extending the record (or each subsequence) with reflected copi
 (NIST SP 1065, W. J. Riley, *Handbook of Frequency Stability Analysis*, 2008, sec. 5.2.11-5.2.14;
 D. A. Howe, "The total deviation approach to long-term characterization of frequency
 stability", IEEE Trans. UFFC 47, 2000). ``N`` phase points ``x`` (the integrated, de-meaned rate
-as in :mod:`allan_ros.allan.deviations`), averaging factor ``m``, ``tau = m tau0``:
+as in :mod:`allan_ros.allan.phase`), averaging factor ``m``, ``tau = m tau0``:
 
 ===========  ================================================================================
 kind         variance
@@ -26,7 +26,7 @@ kind         variance
 ===========  ================================================================================
 
 Cost and exactness. TOTDEV: with ``x[0] = x[N-1] = 0`` (the de-trending of
-:mod:`allan.deviations` makes it so, and TOTVAR does not see a straight line) the extension is
+:mod:`allan.phase` makes it so, and TOTVAR does not see a straight line) the extension is
 an odd, ``P = 2(N-1)``-periodic sequence, and the sum over ``i = 1..N-2`` is half the sum over
 one period. Two exact forms of it, each from one circular FFT autocorrelation of one period
 for every ``m``: the phase form ``(6 R(0) - 8 R(m) + 2 R(2m)) / 2`` (``R`` of the extended
@@ -60,10 +60,12 @@ from typing import Any
 import numpy as np
 import scipy.fft
 
-from allan_ros.allan import noise_ident
 from allan_ros.allan._fft_base import _C_FFT, _SAFETY, _TOL, _U
-from allan_ros.allan.deviations import AllanResult, phase_record
-from allan_ros.allan.edf import check_confidence, confidence_bounds, greenhall_edf
+from allan_ros.allan.confidence import check_confidence, confidence_bounds
+from allan_ros.allan.edf import greenhall_edf
+from allan_ros.allan.noise_ident import ident_points, ident_sums, identify
+from allan_ros.allan.phase import phase_record
+from allan_ros.allan.result import AllanResult
 from allan_ros.allan.taus import TauSpec, log_grid
 from allan_ros.base.validate import check_fs
 
@@ -159,12 +161,12 @@ def make_result(kind: str, fs: float, x: np.ndarray, m: np.ndarray, tau: np.ndar
                 alphas: tuple[int, ...] = (2, 1, 0, -1, -2),
                 bias: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
                 ) -> AllanResult:
-    """An :class:`~allan.deviations.AllanResult` from variances (k, c) at factors ``m`` (k,).
+    """An :class:`~allan.result.AllanResult` from variances (k, c) at factors ``m`` (k,).
 
     The noise type per row and column is ``noise_type`` (an int or array, as in
     :func:`allan.deviations.oadev`) or, for None, :func:`allan.noise_ident.identify` on the
     phase record ``x`` (N, c) with the EDF function ``edf_fn(alpha, m) -> edf (k,)`` of the
-    kind; the interval is the chi-square one of :func:`allan_ros.allan.edf.confidence_bounds`.
+    kind; the interval is the chi-square one of :func:`allan.confidence.confidence_bounds`.
     ``bias(alpha (k, c), m (k,)) -> factor (k, c)``, if given, divides the variance once the
     noise type is known (HTOTVAR's bias removal).
     """
@@ -172,10 +174,10 @@ def make_result(kind: str, fs: float, x: np.ndarray, m: np.ndarray, tau: np.ndar
     k, c = var.shape
     if noise_type is None:
         mu = np.unique(m)
-        ident = noise_ident.ident_sums(x, noise_ident.ident_points(mu))
+        ident = ident_sums(x, ident_points(mu))
         # the published EDFs of the total kinds may exceed the number of terms (the reflected
         # extension adds terms): no cap at ``cnt`` (Stable32 has none either)
-        alpha, edf = noise_ident.identify(edf_fn, ident, np.full(k, np.inf), m)
+        alpha, edf = identify(edf_fn, ident, np.full(k, np.inf), m)
     else:
         a = np.asarray(noise_type)
         if a.dtype.kind not in "iuf" or not np.all(np.round(a) == a):

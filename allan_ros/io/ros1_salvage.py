@@ -29,6 +29,7 @@ import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -186,6 +187,70 @@ def _connection(scan: _Scan, head: dict[str, bytes], data: bytes) -> None:
     scan.conns.setdefault(conn, (topic, msgtype))
 
 
+def _record_head(scan: _Scan, fh: BinaryIO, size: int, pos: int,
+                 where: str) -> tuple[dict[str, bytes], int, bool] | None:
+    """Header fields, data length and ``partial`` (the data run past the end of the file) of the
+    top-level record at ``pos``, read up to its data; None at the end of the file or where
+    reading stops (the reason in the lost notes)."""
+    raw = fh.read(4)
+    if not raw:
+        return None
+    if len(raw) < 4:
+        scan.lost.append(f"{where}: the file ends inside a record header (truncated "
+                         "recording; everything before is read)")
+        return None
+    (hlen,) = struct.unpack("<I", raw)
+    if hlen > MAX_HEADER_BYTES or hlen > size - pos - 4:
+        if hlen > MAX_HEADER_BYTES:
+            scan.lost.append(f"{where}: corrupt record header length {hlen}; reading "
+                             "stopped (nothing after it can be located)")
+        else:
+            scan.lost.append(f"{where}: the file ends inside a record header "
+                             "(truncated recording; everything before is read)")
+        return None
+    try:
+        head = _fields(fh.read(hlen))
+    except ValueError as exc:
+        scan.lost.append(f"{where}: corrupt record header ({exc}); reading stopped")
+        return None
+    raw = fh.read(4)
+    if len(raw) < 4:
+        scan.lost.append(f"{where}: the file ends inside a record (truncated recording;"
+                         " everything before is read)")
+        return None
+    (dlen,) = struct.unpack("<I", raw)
+    partial = dlen > size - fh.tell()
+    if dlen > MAX_CHUNK_BYTES:
+        scan.lost.append(f"{where}: corrupt record length {dlen}; reading stopped")
+        return None
+    return head, dlen, partial
+
+
+def _top_record(scan: _Scan, op: bytes, head: dict[str, bytes], data: bytes, where: str,
+                pending: list[int]) -> list[int]:
+    """A complete top-level record other than a chunk: the bag header, a connection, index data
+    (counted as lost while ``pending``: after a corrupt chunk), chunk info or an unchunked
+    message. Returns the new ``pending``."""
+    try:
+        if op == bytes([OP_BAG_HEADER]):
+            v = head.get("index_pos", b"")
+            scan.index_pos = int(struct.unpack("<Q", v)[0]) if len(v) == 8 else None
+        elif op == bytes([OP_CONNECTION]):
+            _connection(scan, head, data)
+            scan.indexed = True
+        elif op == bytes([OP_INDEX_DATA]) and pending:
+            conn = _u32(head, "conn")
+            scan.lost_count[conn] = scan.lost_count.get(conn, 0) + _u32(head, "count")
+        elif op == bytes([OP_CHUNK_INFO]):
+            scan.indexed = True
+            pending = []
+        elif op == bytes([OP_MSG_DATA]):       # unchunked bags are legal too
+            _message(scan, head, data)
+    except ValueError as exc:
+        scan.lost.append(f"{where}: corrupt record ({exc}); skipped")
+    return pending
+
+
 def _scan(p: Path, progress: ProgressCallback | None) -> _Scan:
     scan = _Scan()
     size = p.stat().st_size
@@ -195,39 +260,12 @@ def _scan(p: Path, progress: ProgressCallback | None) -> _Scan:
             raise InputError(f"{p}: not a ROS 1 bag (bad header, only bag format 2.0 is read)")
         while True:
             pos = fh.tell()
-            raw = fh.read(4)
-            if not raw:
-                break
             where = f"record at byte {pos}"
-            if len(raw) < 4:
-                scan.lost.append(f"{where}: the file ends inside a record header (truncated "
-                                 "recording; everything before is read)")
+            rec = _record_head(scan, fh, size, pos, where)
+            if rec is None:
                 break
-            (hlen,) = struct.unpack("<I", raw)
-            if hlen > MAX_HEADER_BYTES or hlen > size - pos - 4:
-                if hlen > MAX_HEADER_BYTES:
-                    scan.lost.append(f"{where}: corrupt record header length {hlen}; reading "
-                                     "stopped (nothing after it can be located)")
-                else:
-                    scan.lost.append(f"{where}: the file ends inside a record header "
-                                     "(truncated recording; everything before is read)")
-                break
-            try:
-                head = _fields(fh.read(hlen))
-            except ValueError as exc:
-                scan.lost.append(f"{where}: corrupt record header ({exc}); reading stopped")
-                break
-            raw = fh.read(4)
+            head, dlen, partial = rec
             op = head.get("op", b"")
-            if len(raw) < 4:
-                scan.lost.append(f"{where}: the file ends inside a record (truncated recording;"
-                                 " everything before is read)")
-                break
-            (dlen,) = struct.unpack("<I", raw)
-            partial = dlen > size - fh.tell()
-            if dlen > MAX_CHUNK_BYTES:
-                scan.lost.append(f"{where}: corrupt record length {dlen}; reading stopped")
-                break
             if op == bytes([OP_CHUNK]):
                 scan.chunks += 1
                 data = fh.read(dlen)
@@ -248,23 +286,7 @@ def _scan(p: Path, progress: ProgressCallback | None) -> _Scan:
                 scan.lost.append(f"{where}: the file ends inside a record (truncated recording;"
                                  " everything before is read)")
                 break
-            try:
-                if op == bytes([OP_BAG_HEADER]):
-                    v = head.get("index_pos", b"")
-                    scan.index_pos = int(struct.unpack("<Q", v)[0]) if len(v) == 8 else None
-                elif op == bytes([OP_CONNECTION]):
-                    _connection(scan, head, data)
-                    scan.indexed = True
-                elif op == bytes([OP_INDEX_DATA]) and pending:
-                    conn = _u32(head, "conn")
-                    scan.lost_count[conn] = scan.lost_count.get(conn, 0) + _u32(head, "count")
-                elif op == bytes([OP_CHUNK_INFO]):
-                    scan.indexed = True
-                    pending = []
-                elif op == bytes([OP_MSG_DATA]):       # unchunked bags are legal too
-                    _message(scan, head, data)
-            except ValueError as exc:
-                scan.lost.append(f"{where}: corrupt record ({exc}); skipped")
+            pending = _top_record(scan, op, head, data, where, pending)
     if not scan.indexed and not scan.lost:
         scan.lost.append(f"the file ends after chunk {scan.chunks}, before the bag index "
                          "(truncated recording; everything before is read, whatever was "

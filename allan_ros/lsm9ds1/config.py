@@ -58,7 +58,7 @@ class DriverConfig:
     stall_timeout_s : float
         No new sample for this long (and at least 20 periods) triggers a re-initialisation.
     stamp_time_constant_s : float
-        Final time constant of the stamp PLL [s] (see the module docstring).
+        Final time constant of the stamp PLL [s] (see :mod:`allan_ros.lsm9ds1.drain`).
     reset_wait_s : float
         Wait after the soft reset [s] (10 ms as in the Adafruit/Arduino drivers; the datasheet
         gives no boot time).

@@ -1,29 +1,10 @@
-"""LSM9DS1 driver logic: initialisation, FIFO drain, SI scaling, stamps, fault handling.
+"""LSM9DS1 driver logic: initialisation, reading, SI scaling, fault handling.
 
 No ROS here: the ROS node wraps :class:`LSM9DS1Driver`, calling :meth:`LSM9DS1Driver.read`
 from a timer and publishing :attr:`DriverReading.imu` (REP-103 SI units) and the magnetometer,
-temperature and counters. DS below is ST DocID025715 Rev 2 (November 2014).
-
-Timestamps
-----------
-The chip stamps nothing; the driver knows only *when* it drained the FIFO. Each drain of ``m``
-samples at read time ``t_r`` (the midpoint of the FIFO_SRC transfer) says that the newest of
-them was taken within the last sample period, on average ``T/2`` before ``t_r``. The driver
-keeps a sample-clock model ``t_i = t_ref + (i - i_ref) T`` and corrects it with a second-order
-phase-locked loop (natural period ``tau``, damping 1/sqrt(2)): the phase error
-``e = (t_r - T/2) - t_last`` moves the phase by ``2 zeta (dt/tau) e``, spread linearly over the
-``m`` new samples, and the period by ``T (dt/tau^2) e``. ``tau`` starts at 0.25 s and grows with
-the time since lock (``tau = elapsed/4``) up to ``stamp_time_constant_s`` (gear shifting, as in
-NTP), so the effective rate is learnt within seconds and then adapts slowly; ``dt`` is capped at
-twice the typical read interval so that one late read (a host stall) is not over-weighted. The
-published stamps
-are therefore uniform to a small fraction of ``T``, track the host clock without drift (the
-loop has no steady-state phase error for a constant rate offset) and are forced strictly
-increasing (at least ``T/4`` apart) across overruns, faults and re-initialisations. After an
-overrun or a failed burst the number of lost samples is estimated from the gap
-(``round((t - t_ref)/T) - m``), so the stamps keep the sample grid and show the gap; after a
-re-initialisation (the chip's sample grid restarts at an unknown phase) the phase is re-anchored
-and re-learnt for 3 s with a 4x faster phase gain, while the learnt period is kept.
+temperature and counters. DS below is ST DocID025715 Rev 2 (November 2014). The FIFO drain
+itself (the bursts, the stuck-output check and the stamps with their PLL) is in
+:mod:`allan_ros.lsm9ds1.drain`.
 """
 
 from __future__ import annotations
@@ -40,13 +21,7 @@ import allan_ros.lsm9ds1.registers as R
 from allan_ros.base.samples import ImuSamples
 from allan_ros.lsm9ds1.bus import Bus
 from allan_ros.lsm9ds1.config import DriverConfig
-
-_BYTES_PER_SAMPLE = 12  # gyro XYZ + accel XYZ, int16 little-endian (DS §3.3, Figure 7)
-_PLL_ZETA = 1.0 / math.sqrt(2.0)
-_PLL_TAU_MIN = 0.25  # s
-_MIN_SPACING = 0.25  # minimum stamp spacing, in periods
-_REACQUIRE_S = 3.0  # after a re-init: fast phase loop for this long
-_GEAR = 4.0  # the PLL time constant grows as (time since lock) / _GEAR
+from allan_ros.lsm9ds1.drain import SampleClock, StuckCheck, read_fifo
 
 
 class LSM9DS1Error(Exception):
@@ -232,21 +207,10 @@ class LSM9DS1Driver:
         self._retries = int(self._cfg.retries)   # per transfer (start() raises it for a while)
         self._initialized_once = False
         self._needs_init = True
-        # stamp model
-        self._period = 1.0 / self._cfg.odr_hz
-        self._t_ref: float | None = None   # stamp of the last stamped sample
-        self._last_pub = -math.inf          # last stamp handed out (monotonic guard)
-        self._t_prev_read = math.nan
-        self._sync_start = math.nan
-        self._reacquire_until = -math.inf
-        self._dt_typ = math.nan
-        self._hard_resync = True
-        self._gap = False
+        self._stamps = SampleClock(self._cfg)
         # sample bookkeeping
         self._discard = 0
-        self._prev_row: np.ndarray | None = None
-        self._run = 0
-        self._stuck = False
+        self._stuck_check = StuckCheck(self._cfg.stuck_samples)
         self._last_sample_time = math.nan
         self._last_mag_t = -math.inf
         self._ovrn_open = False
@@ -270,7 +234,7 @@ class LSM9DS1Driver:
     @property
     def rate_estimate_hz(self) -> float:
         """The sample rate learnt by the stamp PLL [Hz] (nominal ODR before the first read)."""
-        return 1.0 / self._period
+        return 1.0 / self._stamps.period
 
     # ------------------------------------------------------------------ transfers
     def _read(self, addr: int, reg: int, n: int) -> bytes:
@@ -436,8 +400,7 @@ class LSM9DS1Driver:
         self._initialized_once = True
         self._needs_init = False
         self._discard = cfg.settle_samples()
-        self._hard_resync = True
-        self._gap = False
+        self._stamps.restart()
         self._last_sample_time = self._clock()
 
     def reinitialize(self) -> None:
@@ -482,39 +445,27 @@ class LSM9DS1Driver:
             # one event per overrun: OVRN stays set until a sample is read (DS §3.5.3). Before
             # the stream's first sample nothing was lost (the node's first timer tick may come
             # after the FIFO filled up): the stream starts at the first read
-            if not self._ovrn_open and self._t_ref is not None:
+            if not self._ovrn_open and self._stamps.started:
                 self._c["fifo_overruns"] += 1
-            self._gap = True
+            self._stamps.mark_gap()
 
-        chunks: list[bytes] = []
-        remaining = count
-        fault = False
-        while remaining > 0:
-            k = min(remaining, cfg.burst_samples)
-            try:
-                data = bytes(self._bus.read(cfg.ag_address, R.OUT_X_L_G, _BYTES_PER_SAMPLE * k))
-            except OSError:
-                data = b""
-            if len(data) != _BYTES_PER_SAMPLE * k:  # failed or partial burst: drop it whole
-                self._c["bus_errors"] += 1
-                self._c["samples_dropped"] += k
-                fault = True
-                break
-            chunks.append(data)
-            remaining -= k
-        raw = np.frombuffer(b"".join(chunks), dtype="<i2").reshape(-1, 6)
+        raw, remaining, failed = read_fifo(self._bus, cfg.ag_address, count, cfg.burst_samples)
+        fault = failed > 0
+        if fault:
+            self._c["bus_errors"] += 1
+            self._c["samples_dropped"] += failed
         m = raw.shape[0]
         self._ovrn_open = overrun and m == 0
 
         if m:
-            t = self._stamp(m, t_read, behind=remaining, update=not fault)
+            t, lost = self._stamps.stamp(m, t_read, behind=remaining, update=not fault)
+            self._c["samples_lost"] += lost
             self._last_sample_time = t_read
         else:
             t = np.empty(0)
             self._check_stall(t_read)
         if fault:
-            self._gap = True
-            self._t_prev_read = t_read
+            self._stamps.mark_gap(t_read)
 
         keep = np.ones(m, dtype=bool)
         if self._discard and m:
@@ -522,7 +473,11 @@ class LSM9DS1Driver:
             keep[:n_disc] = False
             self._discard -= n_disc
             self._c["samples_discarded"] += n_disc
-        stuck_mask = self._stuck_check(raw)
+        stuck_mask, stuck_event = self._stuck_check.check(raw)
+        if stuck_event:
+            self._c["stuck_events"] += 1
+            if cfg.reinit_on_stuck:
+                self._needs_init = True
         n_stuck = int(np.count_nonzero(stuck_mask & keep))
         self._c["samples_stuck"] += n_stuck
         keep &= ~stuck_mask
@@ -548,12 +503,12 @@ class LSM9DS1Driver:
             imu=imu,
             mag_t=np.empty(0) if mag_t is None else mag_t,
             mag=np.empty((0, 3)) if mag is None else mag,
-            temperature_c=temp, read_time=t_read, overrun=overrun, stuck=self._stuck,
+            temperature_c=temp, read_time=t_read, overrun=overrun, stuck=self._stuck_check.stuck,
             reinitialized=reinit, counters=self.counters)
 
     def _check_stall(self, t_read: float) -> None:
         idle = t_read - self._last_sample_time
-        if idle > max(self._cfg.stall_timeout_s, 20.0 * self._period):
+        if idle > max(self._cfg.stall_timeout_s, 20.0 * self._stamps.period):
             self._c["stalls"] += 1
             self._needs_init = True
             self._last_sample_time = t_read
@@ -587,77 +542,3 @@ class LSM9DS1Driver:
         self._last_mag_t = t
         self._c["mag_samples"] += 1
         return np.array([t]), b.reshape(1, 3)
-
-    def _stuck_check(self, raw: np.ndarray) -> np.ndarray:
-        """Flag samples that repeat the previous raw sample ``stuck_samples - 1`` times."""
-        m = raw.shape[0]
-        n_stuck = self._cfg.stuck_samples
-        if m == 0 or n_stuck == 0:
-            return np.zeros(m, dtype=bool)
-        prev = self._prev_row if self._prev_row is not None else raw[0] + 1
-        eq = np.all(raw == np.vstack([prev[None, :], raw[:-1]]), axis=1)
-        idx = np.arange(m)
-        last_reset = np.maximum.accumulate(np.where(~eq, idx, -1))
-        run = np.where(last_reset >= 0, idx - last_reset, self._run + 1 + idx)
-        self._run = int(run[-1])
-        self._prev_row = raw[-1].copy()
-        mask = run >= n_stuck - 1
-        was = self._stuck
-        self._stuck = bool(mask[-1])
-        if mask.any() and not (was and mask[0]):
-            self._c["stuck_events"] += 1
-            if self._cfg.reinit_on_stuck:
-                self._needs_init = True
-        return mask
-
-    def _stamp(self, m: int, t_read: float, *, behind: int, update: bool) -> np.ndarray:
-        """Stamps of ``m`` new samples (PLL-smoothed sample clock; module docstring)."""
-        T = self._period
-        idx = np.arange(m, dtype=np.float64)
-        target_last = t_read - 0.5 * T - behind * T  # expected time of the newest drained one
-        if self._t_ref is None or self._hard_resync:
-            s = target_last - (m - 1 - idx) * T
-            if self._t_ref is None:
-                self._sync_start = t_read
-            else:  # re-initialised: the chip's sample grid restarted at an unknown phase
-                self._reacquire_until = t_read + _REACQUIRE_S
-            self._hard_resync = False
-            self._gap = False
-        else:
-            extra = 0
-            if self._gap:
-                extra = max(0, int(round((target_last - self._t_ref) / T)) - m)
-                self._c["samples_lost"] += extra
-                self._gap = False
-            s = self._t_ref + (extra + 1 + idx) * T
-            dt = t_read - self._t_prev_read
-            if update and math.isfinite(dt) and dt > 0:
-                # one read is one phase measurement: a long pause (host stall) must not give
-                # it more weight than usual, so dt is capped at twice the typical interval
-                if math.isfinite(self._dt_typ):
-                    dt = min(dt, 2.0 * self._dt_typ)
-                    self._dt_typ += 0.05 * (dt - self._dt_typ)
-                else:
-                    self._dt_typ = dt
-                e = target_last - s[-1]
-                tau = min(max((t_read - self._sync_start) / _GEAR, _PLL_TAU_MIN),
-                          self._cfg.stamp_time_constant_s)
-                tau = max(tau, 4.0 * dt)
-                # after a re-init the phase is re-learnt quickly, the period at the slow rate
-                tau_phase = tau
-                if t_read < self._reacquire_until:
-                    tau_phase = min(tau, max(_PLL_TAU_MIN, 0.25 * tau))
-                tau_phase = max(tau_phase, 4.0 * dt)
-                s = s + min(2.0 * _PLL_ZETA * dt / tau_phase, 1.0) * e * (idx + 1) / m
-                period = T * (1.0 + dt * e / tau**2)
-                nominal = 1.0 / self._cfg.odr_hz
-                self._period = min(max(period, 0.9 * nominal), 1.1 * nominal)
-        # strictly increasing, at least _MIN_SPACING periods apart
-        spacing = _MIN_SPACING * T
-        base = s - spacing * idx
-        base[0] = max(base[0], self._last_pub + spacing)
-        s = np.maximum.accumulate(base) + spacing * idx
-        self._t_ref = float(s[-1])
-        self._last_pub = float(s[-1])
-        self._t_prev_read = t_read
-        return s

@@ -1,4 +1,4 @@
-"""The simulated chip's samples computed ahead, in blocks (a part of :mod:`allan_ros.lsm9ds1.sim`).
+"""The simulated chip's samples computed ahead, in blocks (:mod:`allan_ros.lsm9ds1.sim_physics`).
 
 The driver reads the FIFO every 20 ms and every bus transaction brings the chip's samples up to
 date, so the chip used to compute a handful of samples per call: noise, the gyro's low-pass

@@ -13,7 +13,8 @@ What the datasheet (ST DocID025715 Rev 2) gives and what it does not:
 
 The die temperature is ``T(t) = T0 + warmup (1 - exp(-t / warmup_tau)) + drift t +
 cycle sin(2 pi t / cycle_period)`` (t from the start): self-heating after power-up, a slow
-drift of the room and an HVAC-like cycle, each optional.
+drift of the room and an HVAC-like cycle, each optional. The simulated chip applies both in
+:class:`~allan_ros.lsm9ds1.sim_physics.SensorPhysics`.
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from allan_ros.allan.edf import chi2_ppf
+from allan_ros.allan.confidence import chi2_ppf
 from allan_ros.model.fit import TERMS, _basis
 
 if TYPE_CHECKING:

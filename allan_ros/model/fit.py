@@ -18,11 +18,21 @@ import numpy as np
 from scipy.optimize import brentq, nnls
 from scipy.special import chdtrc
 
+from allan_ros.allan.confidence import chi2_ppf
 from allan_ros.model.ieee952 import FLICKER_FLOOR, TERMS, term_avar
 
-__all__ = ["TERMS", "GoodnessOfFit", "MISFIT_P", "approx_edf", "model_avar"]
+__all__ = ["CHI2_1_68", "CHI2_1_95", "CHI2_1_99", "CHI2_1_UPPER", "TERMS", "GoodnessOfFit",
+           "MISFIT_P", "approx_edf", "model_avar"]
 
 _FLOOR = FLICKER_FLOOR
+
+#: chi-square (1 dof) quantiles of the profile-likelihood thresholds: the 68.3 %, 95 % and
+#: 99 % intervals and entries, and the deviance of the upper bound reported for a term that
+#: is not identified (0.999)
+CHI2_1_68 = float(chi2_ppf(0.6827, 1.0))
+CHI2_1_95 = float(chi2_ppf(0.95, 1.0))
+CHI2_1_99 = float(chi2_ppf(0.99, 1.0))
+CHI2_1_UPPER = float(chi2_ppf(0.999, 1.0))
 
 
 # ----------------------------------------------------------------------------- basis / model

@@ -22,11 +22,10 @@ from allan_ros.model.noise_model import (
     _SYMBOL,
     UNITS,
     AxisFit,
-    GaussMarkovTerm,
-    SinusoidTerm,
     Term,
     _check_sensor,
 )
+from allan_ros.model.optional_terms import GaussMarkovTerm, SinusoidTerm
 
 __all__ = ["KALIBR_MODE_RULES", "advice_text", "axis_fit_to_dict", "datasheet_units",
            "discrete_time", "gauss_markov_to_dict", "kalibr_block", "sinusoid_to_dict",
@@ -154,7 +153,7 @@ def kalibr_block(gyro_fits: Sequence[AxisFit], accel_fits: Sequence[AxisFit], fs
         value is (``status`` 'identified' / '95 % bound', ``axis`` that sets it in max mode,
         ``fit`` 'ok' / 'misfit' of that axis, ``capped`` by the curve's ceiling,
         ``model``, ``text`` for the file's comment). Comment strings per key:
-        ``noise_model.KALIBR_COMMENTS``. Values are always > 0 (a term that is not
+        ``report.kalibr.KALIBR_KEYS``. Values are always > 0 (a term that is not
         identifiable contributes its 95 % upper bound, capped by the curve's ceiling);
         ``ValueError`` when no axis gives a finite positive value.
     """

@@ -3,7 +3,7 @@ lines, the sensor's low-pass corner), the quantization step of the values, and t
 
 Why: an Allan curve folds a line, a low-pass and white noise into one slope; a metrologist
 looks at the spectrum first. Each axis's :class:`AxisEvidence` (:func:`axis_evidence`) is an
-optional input of :func:`pipeline.analysis.build_report` (computed from the samples offline,
+optional input of :func:`pipeline.assemble.build_report` (computed from the samples offline,
 in the API and the demo; the live analyzer keeps no samples but the Welch PSD of its static
 pieces, whose :func:`spectrum_evidence` has the spectrum's findings without the step and the
 tails) and is used
@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from allan_ros.allan.edf import chi2_ppf
+from allan_ros.allan.confidence import chi2_ppf
 
 __all__ = ["AxisEvidence", "Line", "axis_evidence", "evidence_of", "linear_detrend",
            "quantization_step", "spectrum_evidence", "welch_segment"]

@@ -84,7 +84,7 @@ __all__ = [
     "default_bias_band",
     "flicker_components",
     "gauss_markov_avar",
-    "model_avar",
+    "spec_avar",
 ]
 
 #: Gauss-Markov components per decade of correlation time for the flicker term.
@@ -220,7 +220,7 @@ def _averaged_ou_arma(
     return phi, theta, np.sqrt(e_var), np.sqrt(np.maximum(z_var, 0.0))
 
 
-def model_avar(
+def spec_avar(
     tau: np.ndarray,
     spec: NoiseSpec,
     fs: float | None = None,

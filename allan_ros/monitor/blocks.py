@@ -9,7 +9,7 @@ inside a piece). Per sensor and axis a block keeps:
   second differences of the integrated rate and their count, pooled over the pieces exactly as
   :mod:`allan_ros.pooling` pools windows, so ``AVAR(tau_w) = S / (2 tau_w^2 count)``; and its
   EDF, the sum over the pieces of Greenhall's EDF for white rate noise (``alpha = 0``, point
-  samples of the angle; :func:`allan_ros.edf.greenhall_edf`), so that
+  samples of the angle; :func:`allan_ros.allan.edf.greenhall_edf`), so that
   ``AVAR_block / AVAR_true ~ chi2(edf) / edf`` under white noise;
 * a Welch PSD (Hann window, disjoint segments, linear detrend per segment; Welch 1967) of
   ``nper = 2^ceil(log2(segment_s fs))`` samples per segment, as the sum of the segments'

@@ -7,7 +7,7 @@ blocks are binned by temperature (``bin_c``, default 2 degC, bins on multiples o
 * per bin: blocks, static hours, the mean bias per axis with its standard error (the scatter
   of the bin's block means over sqrt(blocks); None with one block), and the white noise
   ``N = sqrt(AVAR(tau_w) tau_w)`` per axis from the bin's pooled sums with its chi-square
-  interval (the pooled Greenhall EDF, :func:`allan_ros.edf.chi2_ppf`);
+  interval (the pooled Greenhall EDF, :func:`allan_ros.allan.confidence.chi2_ppf`);
 * over all blocks: the bias-temperature slope per axis [rate/K] (what MATLAB's
   ``gyroparams`` calls ``TemperatureBias``), fitted to the *changes* between consecutive
   blocks: ``diff(bias) = c diff(T) + e``, least squares through the origin (a rate ramp R
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from scipy import special
 
-from allan_ros.allan.edf import chi2_ppf
+from allan_ros.allan.confidence import chi2_ppf
 from allan_ros.monitor.blocks import BlockStats
 
 __all__ = ["TemperatureBins", "bias_slope"]

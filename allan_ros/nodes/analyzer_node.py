@@ -17,9 +17,9 @@ result is published, latched (RELIABLE + TRANSIENT_LOCAL, depth 1):
 
 plus the monitor (:mod:`allan_ros.nodes.monitor_wiring`: ``allan/alarm``, ``allan/plot``,
 ``imu/temperature`` in, ``~/rebaseline``; the change test of :mod:`allan_ros.monitor` fed the
-static samples as they are committed), ``/diagnostics`` and, when ``republish_covariance``
-is set, ``imu/data_cov`` (the input stream with its covariance diagonals filled from the
-fit). Services (std_srvs/Trigger):
+static samples as they are committed), ``/diagnostics`` (:mod:`.analyzer_diagnostics`) and,
+when ``republish_covariance`` is set, ``imu/data_cov`` (the input stream with its covariance
+diagonals filled from the fit). Services (std_srvs/Trigger):
 ``~/reset`` and ``~/save`` (``imu.yaml``, ``report.json``, ``allan.csv`` [, ``allan.png``] into
 ``output_dir``, same format as ``allan_offline``); with ``output_dir`` set the worker also
 writes that set after every fit, so a shutdown finds the files current.
@@ -54,6 +54,8 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from allan_ros.io.imu_cdr import decode_imu_payloads, set_covariances
+from allan_ros.nodes.analyzer_diagnostics import AnalyzerDiagnostics
+from allan_ros.nodes.analyzer_messages import bias_msg, covariance_msg, unknown_covariance_msg
 from allan_ros.nodes.common import (
     DIAGNOSTICS_QOS,
     IMU_DEPTH,
@@ -63,10 +65,8 @@ from allan_ros.nodes.common import (
     StartupError,
     declare,
     diagnostic_array,
-    diagonal_covariance,
     reject_read_only,
     run,
-    status,
     strip_help,
     to_time,
 )
@@ -74,10 +74,10 @@ from allan_ros.nodes.messages import curve_msg, empty_curve_msg, empty_noise_msg
 from allan_ros.nodes.monitor_wiring import MONITOR_PARAMS, MonitorWiring
 from allan_ros.pipeline import live_worker
 from allan_ros.pipeline.analysis import AnalysisConfig
-from allan_ros.pipeline.health import analyzer_health, term_limits
 from allan_ros.pipeline.live_worker import make_pool
 from allan_ros.pipeline.segments import DetectorConfig
-from allan_ros.pipeline.streaming import StopEvent, StreamingAnalyzer, StreamingConfig
+from allan_ros.pipeline.streaming import StreamingAnalyzer
+from allan_ros.pipeline.streaming_types import StopEvent, StreamingConfig
 from allan_ros.report.exports import parse_exports
 from allan_ros.report.types import AXES, Report
 
@@ -216,7 +216,7 @@ class AllanAnalyzerNode(Node):
         self.snapshots = 0               # curve snapshots taken (report["input"]["snapshot"])
         self._report_accepted = -1       # samples accepted when self.report's snapshot was taken
         self.frame_id = "imu_link"       # the input's frame (REP-145), from its messages
-        self._gap_ref = (0, 0, time.monotonic())   # gaps, samples lost at the last status
+        self._diagnostics = AnalyzerDiagnostics()   # the per-sensor /diagnostics statuses
 
         state = MutuallyExclusiveCallbackGroup()
         self._wake = self.create_guard_condition(self._on_worker_done, callback_group=state)
@@ -327,11 +327,7 @@ class AllanAnalyzerNode(Node):
                 self._invalidate_outputs()
 
     def _publish_bias(self, ev: StopEvent) -> None:
-        msg = Vector3Stamped()
-        msg.header.stamp = to_time(ev.t_end)
-        msg.header.frame_id = self.frame_id
-        msg.vector.x, msg.vector.y, msg.vector.z = (float(x) for x in ev.gyro_mean)
-        self.pub_bias.publish(msg)
+        self.pub_bias.publish(bias_msg(to_time(ev.t_end), self.frame_id, ev.gyro_mean))
 
     # ------------------------------------------------------------------ the worker
     def _submit(self, fn: Callable[..., Any], *args: Any,
@@ -458,50 +454,22 @@ class AllanAnalyzerNode(Node):
             self.pub_noise[s].publish(noise_msg(block))
             self._white_var[s] = np.array([block.axes[a].discrete_time
                                            .white_noise_variance_per_sample for a in AXES])
-        cov = Imu()
-        cov.header.stamp = self.get_clock().now().to_msg()
-        cov.header.frame_id = self.frame_id
-        cov.orientation_covariance[0] = -1.0
-        cov.angular_velocity_covariance = diagonal_covariance(self._white_var["gyro"])
-        cov.linear_acceleration_covariance = diagonal_covariance(self._white_var["accel"])
+        cov = covariance_msg(self.get_clock().now().to_msg(), self.frame_id,
+                             self._white_var["gyro"], self._white_var["accel"])
         self._covariances = (list(cov.angular_velocity_covariance),
                              list(cov.linear_acceleration_covariance))
         self.pub_cov.publish(cov)
 
     # ------------------------------------------------------------------ health
     def diagnostics(self) -> list[Any]:
-        """One DiagnosticStatus per sensor (built from the last report and the counters)."""
+        """One DiagnosticStatus per sensor (built from the last report and the counters), then
+        the monitor's."""
         with self._lock:
             st = self.analyzer.status()
-        c = st.counters
-        common = [("state", st.state), ("fs_hz", st.fs or 0.0), ("received", self.received),
-                  ("static_time_s", c.static_time_s), ("windows", c.windows),
-                  ("accepted", c.accepted), ("rejected_nan", c.rejected_nan),
-                  ("rejected_out_of_order", c.rejected_out_of_order),
-                  ("rejected_duplicate", c.rejected_duplicate),
-                  ("rejected_stamp_jump", c.rejected_stamp_jump),
-                  ("undecodable", self.undecodable), ("saturated", c.saturated),
-                  ("gaps", c.gaps), ("samples_lost", c.samples_lost),
-                  ("rate_changes", c.rate_changes), ("rejected_rate", c.rejected_rate),
-                  ("memory_bytes", st.memory_bytes)]
-        limits = term_limits(self.values["max_gyro_noise_density"],
-                             self.values["max_gyro_bias_instability"],
-                             self.values["max_accel_noise_density"])
-        now = time.monotonic()
-        since = now - self._last_data
-        gaps, lost, t_ref = self._gap_ref
-        self._gap_ref = (c.gaps, c.samples_lost, now)
-        out = []
-        for sensor in ("gyro", "accel"):
-            h = analyzer_health(
-                self.report, sensor, state=st.state, static_time_s=c.static_time_s,
-                windows=c.windows, common_values=common, limits=limits,
-                stale_for_s=since, stale_timeout_s=float(self.values["stale_timeout_s"]),
-                topic=self.topic, publish_error=self._last_error if self.publish_errors
-                else None, gaps=max(c.gaps - gaps, 0), samples_lost=max(c.samples_lost - lost, 0),
-                period_s=now - t_ref)
-            out.append(status(f"allan_analyzer: {sensor}", self.topic, int(h.level),
-                              h.message, h.values))
+        out = self._diagnostics.statuses(
+            st, self.report, self.values, received=self.received, undecodable=self.undecodable,
+            last_data=self._last_data, topic=self.topic,
+            publish_error=self._last_error if self.publish_errors else None)
         out.append(self.monitor.diagnostic(self.topic))
         return out
 
@@ -525,22 +493,14 @@ class AllanAnalyzerNode(Node):
         for s in ("gyro", "accel"):
             self.pub_curve[s].publish(empty_curve_msg())
             self.pub_noise[s].publish(empty_noise_msg())
-        cov = Imu()
-        cov.header.stamp = self.get_clock().now().to_msg()
-        cov.header.frame_id = self.frame_id
-        cov.orientation_covariance[0] = -1.0
-        cov.angular_velocity_covariance[0] = -1.0
-        cov.linear_acceleration_covariance[0] = -1.0
+        cov = unknown_covariance_msg(self.get_clock().now().to_msg(), self.frame_id)
         self.pub_cov.publish(cov)
-        bias = Vector3Stamped()
-        bias.header = cov.header
-        bias.vector.x = bias.vector.y = bias.vector.z = math.nan
-        self.pub_bias.publish(bias)
+        self.pub_bias.publish(bias_msg(cov.header.stamp, self.frame_id, [math.nan] * 3))
 
     def _on_reset(self, request: Any, response: Any) -> Any:
         with self._lock:
             self.analyzer.reset()
-        self._gap_ref = (0, 0, time.monotonic())
+        self._diagnostics.reset()
         self._invalidate_outputs()
         self.monitor.reset()
         self.publish_errors = 0

@@ -24,8 +24,9 @@ from allan_ros.model.synth import NoiseSpec
 from allan_ros.offline.guards import closed_stdout_exits_quietly
 from allan_ros.offline.progress import Progress
 from allan_ros.pipeline import live_worker
-from allan_ros.pipeline.analysis import AnalysisConfig
-from allan_ros.pipeline.streaming import StreamingAnalyzer, StreamingConfig
+from allan_ros.pipeline.analysis_config import AnalysisConfig
+from allan_ros.pipeline.streaming import StreamingAnalyzer
+from allan_ros.pipeline.streaming_types import StreamingConfig
 from allan_ros.report.types import Report, as_report
 from allan_ros.report.write import kalibr_yaml, write_outputs
 

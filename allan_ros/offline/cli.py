@@ -144,6 +144,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--out", default=None, metavar="DIR",
                    help="output directory (default ./allan_out; with --json and no --out "
                         "nothing is written); nothing is written outside it")
+    _add_topic_args(p)
+    _add_csv_args(p)
+    _add_analysis_args(p)
+    _add_output_args(p)
+    return p
+
+
+def _add_topic_args(p: argparse.ArgumentParser) -> None:
+    """The 'topics and time' group: which topics, which time base, the rate."""
     g = p.add_argument_group("topics and time")
     g.add_argument("-t", "--topic", action="append", metavar="TOPIC",
                    help="sensor_msgs/msg/Imu topic (repeatable); '*' = every Imu topic; "
@@ -154,6 +163,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--rate", type=in_range(0.0, 1e7), metavar="HZ",
                    help="sample rate [Hz], up to 1e7 (default: from the stamps; required for "
                         "a CSV file without time column; refused when it contradicts them)")
+
+
+def _add_csv_args(p: argparse.ArgumentParser) -> None:
+    """The 'CSV input' group: columns, units, delimiter."""
     c = p.add_argument_group("CSV input")
     c.add_argument("--columns", metavar="NAMES",
                    help="file columns in order, e.g. t,gx,gy,gz,ax,ay,az,temp ('_' skips a "
@@ -170,6 +183,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--delimiter", type=delimiter_arg, metavar="CHAR",
                    help="field separator (default: tab, comma or semicolon from the first "
                         "line, else whitespace)")
+
+
+def _add_analysis_args(p: argparse.ArgumentParser) -> None:
+    """The 'analysis' group: tau grid, static detector, fit range, long-tau curves, baseline."""
     a = p.add_argument_group("analysis")
     a.add_argument("--taus", type=parse_taus, default=10, metavar="GRID",
                    help="tau grid: octave, decade, all (at most 1e6 taus), or points per "
@@ -230,6 +247,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "report.json (or a directory holding one), as the live analyzer's "
                         "monitor does: the report's monitor block and a warning per alarm "
                         "(docs/monitoring.md)")
+
+
+def _add_output_args(p: argparse.ArgumentParser) -> None:
+    """The 'output' group: what is written or printed, workers, progress."""
     o = p.add_argument_group("output")
     o.add_argument("--json", action="store_true",
                    help="print the report as JSON on stdout (nothing else goes to stdout)")
@@ -251,7 +272,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="no progress bar and no notes on stderr (errors are still printed)")
     o.add_argument("--progress", action="store_true",
                    help="always draw the progress bar (default: on a terminal, large inputs)")
-    return p
 
 
 def options_from_args(args: argparse.Namespace) -> Options:

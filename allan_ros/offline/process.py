@@ -46,7 +46,7 @@ def analysis_config(opts: Options, rostopic: str | None = None) -> Any:
 
     ``rostopic`` (the analysed topic) goes into ``imu.yaml`` unless ``--rostopic`` overrides.
     """
-    from allan_ros.pipeline.analysis import AnalysisConfig
+    from allan_ros.pipeline.analysis_config import AnalysisConfig
     from allan_ros.pipeline.segments import DetectorConfig
 
     det: dict[str, Any] = {}
@@ -97,7 +97,7 @@ class Outcome:
 
 def _tau_max_m(opts: Options, fs: float) -> int:
     """Smallest averaging factor of the ``--taus`` grid with tau >= ``--tau-max``."""
-    from allan_ros.allan.deviations import tau_grid
+    from allan_ros.allan.taus import tau_grid
 
     assert opts.tau_max is not None
     target = opts.tau_max * fs * (1.0 - 1e-9)
@@ -172,7 +172,13 @@ def _analyse_imu(samples: Any, meta: RecordingMeta, opts: Options, display: str,
         monitored = bool(opts.baseline) or temperature is not None
         # the windows are found once: the analysis and the offline monitor share them
         static = static_windows(samples, cfg) if monitored and not cfg.robust else None
-        report = analyze(samples, cfg, input_meta=input_meta, progress=phase, static=static)
+        blocks = _monitor_blocks(samples, cfg, opts, temperature, static, display, topic) \
+            if monitored else {}
+        notes = ([f"rostopic {cfg.rostopic} is a placeholder: a CSV input names no topic; set "
+                  "the one your bags use with --rostopic"]
+                 if meta.get("storage") == "csv" and not opts.rostopic else [])
+        report = analyze(samples, cfg, input_meta=input_meta, progress=phase, static=static,
+                         blocks=blocks, kalibr_notes=notes)
     except LimitError as exc:
         raise InputError(f"{display} {topic}: {exc}") from None
     except ValueError as exc:
@@ -180,21 +186,22 @@ def _analyse_imu(samples: Any, meta: RecordingMeta, opts: Options, display: str,
                               f"{split_hint(timing, base)}") from None
     refuse(f"{display} {topic}", report["input"]["checks"])
     _check_tau_max(report, opts, cfg, display, topic)
-    if monitored:
-        from allan_ros.monitor.offline import load_baseline, record_blocks
-
-        try:
-            baseline = load_baseline(opts.baseline) if opts.baseline else None
-            report.update(record_blocks(samples, cfg, baseline, opts.baseline or "",
-                                        temperature=temperature,
-                                        with_monitor=bool(opts.baseline), static=static))
-        except ValueError as exc:
-            raise AnalysisFailure(f"{display} {topic}: --baseline: {exc}") from None
-    if meta.get("storage") == "csv" and not opts.rostopic and "kalibr" in report:
-        report.setdefault("kalibr_notes", []).append(
-            f"rostopic {report['kalibr']['rostopic']} is a placeholder: a CSV input names no "
-            "topic; set the one your bags use with --rostopic")
     return report
+
+
+def _monitor_blocks(samples: Any, cfg: Any, opts: Options, temperature: Any, static: Any,
+                    display: str, topic: str) -> dict[str, Any]:
+    """The offline monitor's report blocks (``monitor`` with ``--baseline``, ``temperature``
+    with a die temperature): :func:`allan_ros.monitor.offline.record_blocks`."""
+    from allan_ros.monitor.offline import load_baseline, record_blocks
+
+    try:
+        baseline = load_baseline(opts.baseline) if opts.baseline else None
+        return record_blocks(samples, cfg, baseline, opts.baseline or "",
+                             temperature=temperature, with_monitor=bool(opts.baseline),
+                             static=static)
+    except ValueError as exc:
+        raise AnalysisFailure(f"{display} {topic}: --baseline: {exc}") from None
 
 
 def _temperature(meta: RecordingMeta, opts: Options, given: Any = None

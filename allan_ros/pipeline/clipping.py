@@ -17,10 +17,15 @@ neither is pinned.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-__all__ = ["MIN_PINNED", "PINNED_RATIO", "Pinned", "pinned_samples"]
+from allan_ros.base.samples import ImuSamples
+from allan_ros.report.types import AXES
+
+__all__ = ["CLIP_DROP_FRACTION", "MIN_PINNED", "PINNED_RATIO", "Pinned", "pinned_samples",
+           "reject_clipped"]
 
 #: Fewest repeats of an extreme value that can be clipping.
 MIN_PINNED = 10
@@ -72,3 +77,43 @@ def pinned_samples(x: np.ndarray, columns: tuple[int, ...] | None = None
                 found.append(Pinned(j, hit[0], hit[1]))
                 mask |= col == hit[0]
     return mask, found
+
+
+#: Fraction of an axis's samples clipped above which the axis is left out (below it, the
+#: clipped samples are, like NaN: a few end their windows, many would leave no window).
+CLIP_DROP_FRACTION = 0.01
+
+
+def reject_clipped(samples: ImuSamples) -> tuple[ImuSamples, list[dict[str, Any]]]:
+    """The samples without their clipped data (:func:`pinned_samples` on
+    the analysed sensors' channels): an axis clipped on more than :data:`CLIP_DROP_FRACTION` of
+    its samples is left out of the analysis (``channels``), fewer clipped rows are set to NaN.
+    Returns per clipped axis side ``{'sensor', 'axis', 'value', 'count', 'action'}`` (value in
+    the input's units; action 'axis left out' or 'samples left out'). ValueError when no
+    axis is left."""
+    n = max(len(samples), 1)
+    bad = np.zeros(len(samples), dtype=bool)
+    drop: set[str] = set()
+    said: list[dict[str, Any]] = []
+    for sensor in samples.sensors:
+        x = getattr(samples, sensor)
+        for p in pinned_samples(x, samples.axes_of(sensor))[1]:
+            channel = ("g" if sensor == "gyro" else "a") + AXES[p.column]
+            whole = p.count / n > CLIP_DROP_FRACTION
+            if whole:
+                drop.add(channel)
+            else:
+                bad |= x[:, p.column] == p.value
+            said.append({"sensor": sensor, "axis": AXES[p.column], "value": p.value,
+                         "count": p.count,
+                         "action": "axis left out" if whole else "samples left out"})
+    if not said:
+        return samples, []
+    channels = tuple(c for c in samples.channels if c not in drop)
+    sensors = tuple(s for s in samples.sensors if any(c[0] == s[0] for c in channels))
+    if not sensors:
+        raise ValueError("every axis is clipped (pinned at the full scale): nothing to analyse")
+    gyro, accel = samples.gyro.copy(), samples.accel.copy()
+    gyro[bad] = np.nan
+    accel[bad] = np.nan
+    return ImuSamples(samples.t, gyro, accel, samples.frame_id, sensors, channels), said

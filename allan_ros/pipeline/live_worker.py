@@ -20,8 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from allan_ros.allan.deviations import AllanResult
-from allan_ros.pipeline.analysis import AnalysisConfig, build_report
+from allan_ros.allan.result import AllanResult
+from allan_ros.pipeline.analysis_config import AnalysisConfig
+from allan_ros.pipeline.assemble import ReportExtras, build_report
 from allan_ros.pipeline.live_spectrum import evidence_of_psd
 from allan_ros.pipeline.window_summary import WindowSummary
 from allan_ros.report.write import write_outputs
@@ -63,10 +64,8 @@ def fit(args: FitArgs) -> dict[str, Any]:
     meta = {k: v for k, v in meta.items() if k not in ("report_blocks", "spectra")}
     evidence = {s: _evidence(s, f, psd, k, curves[s].fs, steps)
                 for s, (f, psd, k, steps) in spectra.items() if s in curves}
-    report = build_report(curves, config=config, windows=windows, input_meta=meta,
-                          evidence=evidence or None)
-    report.update(blocks)
-    return report
+    return build_report(curves, config=config, windows=windows, input_meta=meta,
+                        evidence=evidence or None, extras=ReportExtras(blocks=blocks))
 
 
 #: the last spectrum's evidence per sensor, kept by the worker (a process or a thread lives as

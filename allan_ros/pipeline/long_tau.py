@@ -13,14 +13,16 @@ window.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, MutableMapping
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from allan_ros.allan import deviations as allan
+from allan_ros import allan
 
-__all__ = ["LONG_KINDS", "SLOW_KINDS", "SLOW_MAX_SAMPLES", "check_kinds", "add_long_curves"]
+__all__ = ["LONG_KINDS", "SLOW_KINDS", "SLOW_MAX_SAMPLES", "LongCurves", "check_kinds",
+           "long_curves"]
 
 LONG_KINDS: tuple[str, ...] = ("totdev", "mtotdev", "ttotdev", "htotdev", "theo1", "theobr",
                                "theoh")
@@ -57,29 +59,40 @@ def _curve(res: allan.AllanResult, i: int) -> dict[str, Any]:
             "alpha": col(res.alpha) if res.alpha is not None else None}
 
 
-def add_long_curves(report: MutableMapping[str, Any], rates: Mapping[str, np.ndarray],
-                    fs: float, kinds: Iterable[str], confidence: float,
-                    window: tuple[int, int]) -> None:
-    """Add the ``kinds`` of every sensor's rate on ``window`` (``rates[sensor]``: (n, c),
-    the columns of the report's axes in order) to ``report`` (module docstring)."""
+@dataclass(frozen=True)
+class LongCurves:
+    """The long-tau curves of a record: ``axes[sensor][i]`` maps each kind to the curve of the
+    sensor's ``i``-th column (the report's ``long_curves`` of that axis), ``block`` is the
+    report's ``analysis.long_kinds``."""
+
+    axes: Mapping[str, list[dict[str, Any]]]
+    block: dict[str, Any]
+
+
+def long_curves(rates: Mapping[str, np.ndarray], fs: float, kinds: Iterable[str],
+                confidence: float, window: tuple[int, int]) -> LongCurves | None:
+    """The ``kinds`` of every sensor's rate on ``window`` (``rates[sensor]``: (n, c), the
+    columns of the report's axes in order; module docstring), None without kinds."""
     kinds = check_kinds(kinds)
     if not kinds:
-        return
+        return None
     n = int(window[1] - window[0])
     slow = [k for k in kinds if k in SLOW_KINDS]
     if slow and n > SLOW_MAX_SAMPLES:
         raise ValueError(
             f"{', '.join(slow)} cost O(N m) per tau: the longest static window has {n:,} "
             f"samples (at most {SLOW_MAX_SAMPLES:,}); totdev, theo1 and theoh are FFT-fast")
+    axes: dict[str, list[dict[str, Any]]] = {}
     for sensor, rate in rates.items():
-        axes = report["sensors"][sensor]["axes"]
-        names = list(axes)
+        columns = rate.shape[1] if rate.ndim == 2 else 1
+        axes[sensor] = [{} for _ in range(columns)]
         for kind in kinds:
             res = getattr(allan, kind)(rate, fs, taus="octave", confidence=confidence)
-            for i, name in enumerate(names):
-                axes[name].setdefault("long_curves", {})[kind] = _curve(res, i)
-    report["analysis"]["long_kinds"] = {
+            for i in range(columns):
+                axes[sensor][i][kind] = _curve(res, i)
+    block = {
         "kinds": list(kinds), "window": [int(window[0]), int(window[1])],
         "window_s": n / fs,
         "what": "on the longest static window, octave grid, noise type per tau identified",
     }
+    return LongCurves(axes, block)

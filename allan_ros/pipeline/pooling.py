@@ -42,10 +42,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from allan_ros.allan import deviations as allan
+from allan_ros import allan
 from allan_ros.allan import noise_ident
-from allan_ros.allan.deviations import AllanResult
 from allan_ros.allan.noise_ident import IdentSums
+from allan_ros.allan.result import AllanResult
 from allan_ros.allan.taus import log_grid
 from allan_ros.base.unique import unique_sorted
 from allan_ros.base.validate import check_fs
@@ -547,8 +547,8 @@ def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
         Windows ``[start, stop)`` of sample indices (e.g. from
         :func:`allan_ros.pipeline.segments.static_segments`).
     sums : callable, optional
-        ``sums(x, m) -> (S, count)`` with the contract of :func:`allan.deviations.oavar_sums`;
-        default :func:`allan.deviations.oavar_sums_auto` (direct for few ``m``, the FFT engine
+        ``sums(x, m) -> (S, count)`` with the contract of :func:`allan.sums.oavar_sums`;
+        default :func:`allan.sums.oavar_sums_auto` (direct for few ``m``, the FFT engine
         of :mod:`allan_ros.allan.fast` for many).
 
     Returns

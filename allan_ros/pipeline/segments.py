@@ -259,7 +259,7 @@ def static_segments(samples: ImuSamples, cfg: DetectorConfig, *, max_gap_factor:
     split_gaps : bool
         True (default): the windows the Allan sums pool, cut at every gap. False: the *stops*
         (the detector bridges gaps up to ``cfg.bridge_s``), as the live analyzer's
-        :class:`~allan_ros.pipeline.streaming.StopEvent` reports them.
+        :class:`~allan_ros.pipeline.streaming_types.StopEvent` reports them.
 
     Returns
     -------

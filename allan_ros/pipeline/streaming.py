@@ -3,327 +3,49 @@
 :class:`StreamingAnalyzer` puts it together: stamp checks, static detection, windows, two
 accumulators (gyro, accel; :class:`pipeline.pooling.AllanAccumulator`, which implements the
 pooling rule shared with the offline path), stop events with the mean rate of every stop (a gyro
-bias estimate: "use every stop to zero the drift") and counters.
+bias estimate: "use every stop to zero the drift") and counters. Its settings, events and
+snapshots are in :mod:`.streaming_types`; the stamp checks and the rate tracking in
+:mod:`.rate_tracking`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from allan_ros.allan.deviations import AllanResult
+from allan_ros.allan.result import AllanResult
 from allan_ros.base.samples import ImuSamples
 from allan_ros.pipeline.checks import implausible_mask
 from allan_ros.pipeline.live_spectrum import SpectrumAccumulator
 from allan_ros.pipeline.pooling import (
     AllanAccumulator,
     accumulator_bytes,
-    check_fs,
-    check_m,
     m_grid,
     max_m_for_bytes,
 )
+from allan_ros.pipeline.rate_tracking import RateFit, RateWatch, stamp_jumps, stamp_order
 from allan_ros.pipeline.segments import (
-    DetectorConfig,
     SegmentTracker,
     StaticDetector,
     estimate_fs,
     gap_breaks,
     saturated_mask,
 )
+from allan_ros.pipeline.streaming_types import (
+    SUMS_RESERVE,
+    AnalyzerStatus,
+    Event,
+    RateChangeEvent,
+    StopEvent,
+    StreamCounters,
+    StreamingConfig,
+)
 from allan_ros.pipeline.window_summary import WindowSummary
 
-__all__ = [
-    "AnalyzerStatus",
-    "RateChangeEvent",
-    "StopEvent",
-    "StreamCounters",
-    "StreamingAnalyzer",
-    "StreamingConfig",
-]
-
-# ==============================================================================================
-# the streaming analyzer
-# ==============================================================================================
-_SUMS_RESERVE = 2**20
-
-
-@dataclass(frozen=True)
-class StreamingConfig:
-    """Settings of :class:`StreamingAnalyzer`.
-
-    Attributes
-    ----------
-    fs : float or None
-        Nominal sample rate [Hz]; None (default) estimates it (median stamp step) from the first
-        ``fs_estimate_samples`` samples, which are held and then processed.
-    m : sequence of int or None
-        Explicit averaging factors; None (default) uses :func:`m_grid` with
-        ``points_per_decade`` and ``tau_max_s``.
-    points_per_decade : int
-        Density of the default tau grid. Default 10.
-    tau_max_s : float
-        Largest averaging time [s] of the default grid. Default 1000 s: 114 MB of angle buffer
-        for gyro + accel at 952 Hz (:func:`accumulator_bytes`).
-    detector : DetectorConfig
-        Static detector and window rule (min duration, trim).
-    gyro_limit, accel_limit : float or None
-        Saturation limits [rad/s], [m/s^2]: a sample with any ``|component| >= limit`` ends the
-        window and is not used (set just below the full scale). None (default): off.
-    max_gap_factor : float
-        A stamp step larger than ``max_gap_factor / fs`` ends the window. Default 1.5.
-    fs_estimate_samples : int
-        Samples used to estimate ``fs`` (also after a rate change). Default 256.
-    rate_tolerance : float
-        Relative deviation of the median stamp step over the last ``rate_check_samples`` steps
-        from ``1 / fs`` that counts as a sample-rate change. Default 0.1.
-    rate_check_samples : int
-        Length of that median. Default 512. A rate change is accepted only when it is
-        sustained and consistent: at two checks in a row (``rate_check_samples // 4`` new steps
-        apart) the medians agree within ``rate_tolerance``, at least 90 % of the steps lie within
-        ``rate_tolerance`` of the median (dropped messages give a mixture of multiples of the
-        period, not a new rate), and the new rate is in ``[fs_min_hz, fs_max_hz]``.
-    fs_min_hz, fs_max_hz : float
-        The range of plausible sample rates [Hz] (default 0.1 to 10 000 Hz): an estimated rate
-        outside it is rejected (its samples counted in ``rejected_rate``) and estimated anew.
-    max_memory_bytes : int
-        Bound [bytes] of the two accumulators, angle buffers and per-tau sums, and the two
-        spectra (default 512 MiB). Where ``tau_max_s`` (or the largest explicit ``m``) at the
-        stream's rate would need more, the grid ends at the largest averaging factor that
-        fits, with a warning; the input can never make the analyzer allocate more. The spectra
-        take at most an eighth of it each (their segment halved where the offline one does
-        not fit: 2^16 samples at 952 Hz are 2.4 MB).
-    spectrum : bool
-        Keep the Welch PSD of the static pieces (:mod:`allan_ros.pipeline.live_spectrum`), the
-        live fit's evidence (default True).
-    stamp_jump_s : float
-        A stamp more than this [s] ahead of every earlier one is a *jump*. When the samples
-        after it continue the clock from before it, it was one bad stamp (a glitch, a 2038
-        wrap): it is rejected (``rejected_stamp_jump``) and the stream goes on; otherwise the
-        clock really jumped and the stream continues from the new time. Default 1 s.
-    """
-
-    fs: float | None = None
-    m: tuple[int, ...] | None = None
-    points_per_decade: int = 10
-    tau_max_s: float = 1000.0
-    detector: DetectorConfig = field(default_factory=DetectorConfig)
-    gyro_limit: float | None = None
-    accel_limit: float | None = None
-    max_gap_factor: float = 1.5
-    fs_estimate_samples: int = 256
-    rate_tolerance: float = 0.1
-    rate_check_samples: int = 512
-    fs_min_hz: float = 0.1
-    fs_max_hz: float = 10_000.0
-    max_memory_bytes: int = 512 * 2**20
-    stamp_jump_s: float = 1.0
-    spectrum: bool = True
-
-    def __post_init__(self) -> None:
-        if self.fs is not None:
-            check_fs(self.fs)
-        if self.m is not None:
-            object.__setattr__(self, "m", tuple(int(v) for v in check_m(self.m)))
-        if not (math.isfinite(self.tau_max_s) and self.tau_max_s > 0):
-            raise ValueError(f"tau_max_s must be finite and > 0 s, got {self.tau_max_s!r}")
-        if int(self.points_per_decade) < 1:
-            raise ValueError(f"points_per_decade must be >= 1, got {self.points_per_decade!r}")
-        for name in ("gyro_limit", "accel_limit"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be None or > 0, got {v!r}")
-        if not (math.isfinite(self.max_gap_factor) and self.max_gap_factor > 1.0):
-            raise ValueError(f"max_gap_factor must be > 1, got {self.max_gap_factor!r}")
-        if int(self.fs_estimate_samples) < 2:
-            raise ValueError("fs_estimate_samples must be >= 2")
-        if not (math.isfinite(self.rate_tolerance) and 0 < self.rate_tolerance < 1):
-            raise ValueError(f"rate_tolerance must be in (0, 1), got {self.rate_tolerance!r}")
-        if int(self.rate_check_samples) < 8:
-            raise ValueError("rate_check_samples must be >= 8")
-        if not (math.isfinite(self.fs_min_hz) and math.isfinite(self.fs_max_hz)
-                and 0 < self.fs_min_hz < self.fs_max_hz):
-            raise ValueError(f"need 0 < fs_min_hz < fs_max_hz, got {self.fs_min_hz!r}, "
-                             f"{self.fs_max_hz!r}")
-        if self.fs is not None and not (self.fs_min_hz <= self.fs <= self.fs_max_hz):
-            raise ValueError(f"fs = {self.fs!r} Hz is outside [fs_min_hz, fs_max_hz] = "
-                             f"[{self.fs_min_hz:g}, {self.fs_max_hz:g}] Hz")
-        least = _SUMS_RESERVE + 2 * accumulator_bytes(1.0, 1.0, 3)
-        if int(self.max_memory_bytes) < least:
-            raise ValueError(f"max_memory_bytes must be >= {least}, got "
-                             f"{self.max_memory_bytes!r}")
-
-
-@dataclass(frozen=True)
-class StopEvent:
-    """A completed static window ("stop"): its mean rates are a bias estimate.
-
-    Attributes
-    ----------
-    t_start, t_end : float
-        Stamps [s] of the first and last sample used.
-    gyro_mean : ndarray, shape (3,)
-        Mean angular rate over the stop [rad/s] (the gyro bias if the rig is still).
-    accel_mean : ndarray, shape (3,)
-        Mean specific force over the stop [m/s^2].
-    n : int
-        Samples in the stop.
-    """
-
-    t_start: float
-    t_end: float
-    gyro_mean: np.ndarray
-    accel_mean: np.ndarray
-    n: int
-
-
-@dataclass(frozen=True)
-class RateChangeEvent:
-    """The sample rate changed: the analysis was reset and ``fs`` is being re-estimated.
-
-    Attributes
-    ----------
-    t : float
-        Stamp [s] of the last sample of the batch in which the change was seen.
-    old_fs : float
-        The nominal rate before [Hz].
-    measured_fs : float
-        1 / median stamp step over the last ``rate_check_samples`` steps [Hz].
-    """
-
-    t: float
-    old_fs: float
-    measured_fs: float
-
-
-Event = StopEvent | RateChangeEvent
-
-
-@dataclass(frozen=True)
-class StreamCounters:
-    """Counters of a :class:`StreamingAnalyzer` since construction or :meth:`reset`.
-
-    ``accepted``: samples that passed every check (stamp order, finite, not saturated).
-    ``rejected_nan``: NaN/inf stamp or value, or a value no IMU can measure
-    (:func:`allan_ros.pipeline.checks.implausible_mask`: beyond 1e3 rad/s or 1e4 m/s^2).
-    ``rejected_out_of_order`` / ``rejected_duplicate``: stamp below / equal to the latest one
-    (dropped). ``saturated``: at a saturation limit.
-    ``gaps``: stamp steps above ``max_gap_factor / fs``; ``samples_lost``: the samples those
-    steps skipped (``round(step * fs) - 1`` each). A gap never counts as motion: the detector
-    carries its state across gaps up to ``DetectorConfig.bridge_gap_s`` and the window is split
-    there (the Allan sums never span a gap); a longer gap ends the stop, like a motion.
-    ``windows``: static windows opened (committed; "stops"). ``static_time_s``: committed
-    samples / fs [s]. ``rate_changes``: resets on a
-    sample-rate change. ``rejected_rate``: samples dropped because the rate estimated from them
-    was outside ``[fs_min_hz, fs_max_hz]``. ``rejected_stamp_jump``: single stamps far ahead
-    of the clock that the next samples did not follow (``StreamingConfig.stamp_jump_s``).
-    """
-
-    accepted: int = 0
-    rejected_nan: int = 0
-    rejected_out_of_order: int = 0
-    rejected_duplicate: int = 0
-    saturated: int = 0
-    gaps: int = 0
-    samples_lost: int = 0
-    windows: int = 0
-    static_time_s: float = 0.0
-    rate_changes: int = 0
-    rejected_rate: int = 0
-    rejected_stamp_jump: int = 0
-
-
-@dataclass(frozen=True)
-class AnalyzerStatus:
-    """Snapshot for diagnostics.
-
-    ``state``: ``'estimating_fs'``, ``'moving'``, ``'settling'`` (static, not yet long enough)
-    or ``'static'`` (a window is being committed). ``warnings``: the last (at most 16) warning
-    messages. ``held_samples``: samples held until the window rule commits or drops them.
-    ``memory_bytes``: bytes of the accumulators' arrays.
-    """
-
-    fs: float | None
-    state: str
-    counters: StreamCounters
-    warnings: tuple[str, ...]
-    held_samples: int
-    memory_bytes: int
-
-
-class _RateFit:
-    """Least-squares line of stamp [s] against sample index over a stream, in one pass: each
-    batch's moments are merged into the running ones (Chan, Golub & LeVeque's pairwise update,
-    numerically stable however long the stream). The index steps by ``round(step * fs)``, so
-    lost samples keep their place. A clock jump (a step above ``jump_s`` or not positive)
-    starts a new segment: the slope is the pooled within-segment one (one rate, an intercept
-    per segment), so neither a jump nor a bad stamp bends it."""
-
-    def __init__(self, jump_s: float = math.inf) -> None:
-        self.jump_s = jump_s
-        self.n = 0
-        self._t_last = math.nan
-        self._ckk_done = self._ckt_done = 0.0        # closed segments
-        self._new_segment(math.nan)
-
-    def _new_segment(self, t0: float) -> None:
-        self._ns = 0
-        self._k = -1.0                  # index of the last stamp
-        self._t0 = t0
-        self._mk = self._mt = self._ckk = self._ckt = 0.0
-
-    def add(self, t: np.ndarray, fs: float) -> None:
-        t = t[np.isfinite(t)]
-        if t.size == 0:
-            return
-        prev = np.empty(t.size)
-        prev[0] = self._t_last
-        prev[1:] = t[:-1]
-        step = t - prev
-        with np.errstate(invalid="ignore"):
-            brk = ~((step > 0) & (step <= self.jump_s))
-        cuts = np.flatnonzero(brk).tolist()
-        edges = [0, *cuts, t.size]
-        for i0, i1 in zip(edges[:-1], edges[1:]):
-            if i1 <= i0:
-                continue
-            if brk[i0]:
-                self._ckk_done += self._ckk
-                self._ckt_done += self._ckt
-                self._new_segment(float(t[i0]))
-                steps = np.maximum(1.0, np.rint(step[i0 + 1:i1] * fs))
-                k = self._k + np.concatenate(([1.0], 1.0 + np.cumsum(steps)))
-            else:
-                k = self._k + np.cumsum(np.maximum(1.0, np.rint(step[i0:i1] * fs)))
-            self._merge(k, t[i0:i1] - self._t0)
-        self._t_last = float(t[-1])
-
-    def _merge(self, k: np.ndarray, y: np.ndarray) -> None:
-        nb = k.size
-        mkb, mtb = float(k.mean()), float(y.mean())
-        dk, dt = k - mkb, y - mtb
-        n_new = self._ns + nb
-        delta_k, delta_t = mkb - self._mk, mtb - self._mt
-        w = self._ns * nb / n_new
-        self._ckk += float(dk @ dk) + delta_k * delta_k * w
-        self._ckt += float(dk @ dt) + delta_k * delta_t * w
-        self._mk += delta_k * nb / n_new
-        self._mt += delta_t * nb / n_new
-        self._ns = n_new
-        self.n += nb
-        self._k = float(k[-1])
-
-    @property
-    def rate(self) -> float | None:
-        """1 / slope [Hz], or None before two stamps of one segment."""
-        ckk, ckt = self._ckk_done + self._ckk, self._ckt_done + self._ckt
-        if not (ckk > 0 and ckt > 0):
-            return None
-        return ckk / ckt
+__all__ = ["StreamingAnalyzer"]
 
 
 class StreamingAnalyzer:
@@ -378,10 +100,8 @@ class StreamingAnalyzer:
         self._est: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self._est_n = 0
         self._prev_t = math.nan
-        self._dts = np.empty(int(cfg.rate_check_samples))
-        self._dts_n = 0
-        self._dts_new = 0
-        self._rate_candidate: float | None = None
+        self._rate_watch = RateWatch(int(cfg.rate_check_samples), cfg.rate_tolerance,
+                                     cfg.fs_min_hz, cfg.fs_max_hz)
         self._hold = (np.empty(0), np.empty((0, 3)), np.empty((0, 3)))
         self._hold_start = 0
         self._win: dict[str, Any] | None = None
@@ -391,7 +111,7 @@ class StreamingAnalyzer:
         self._piece_n = 0                # samples of the open one
         self._accel_sum = np.zeros(3)
         self._commit_t = math.nan        # stamp of the last committed sample
-        self._rate_fit = _RateFit(cfg.stamp_jump_s)
+        self._rate_fit = RateFit(cfg.stamp_jump_s)
         self._spectra = {}
         self.fs = None
         self._det: StaticDetector | None = None
@@ -405,7 +125,7 @@ class StreamingAnalyzer:
         m = np.asarray(cfg.m, dtype=np.int64) if cfg.m is not None else m_grid(
             fs, cfg.tau_max_s, int(cfg.points_per_decade))
         # 1 MiB of the budget for the per-tau sums (O(taus x axes), tens of kB)
-        avail = int(cfg.max_memory_bytes) - _SUMS_RESERVE
+        avail = int(cfg.max_memory_bytes) - SUMS_RESERVE
         nper = SpectrumAccumulator.segment_within(fs, 3, avail // 8)
         spectra = 2 * SpectrumAccumulator.bytes_for(nper, 3)
         fits = spectra <= avail // 4 and avail - spectra >= 2 * accumulator_bytes(1.0, 1.0, 3)
@@ -481,7 +201,7 @@ class StreamingAnalyzer:
         events: list[Event] = []
         if n == 0:
             return events
-        jumps = self._jumps(tt)
+        jumps = stamp_jumps(tt, self._last_t, self.config.stamp_jump_s)
         if jumps.size:       # each jump alone: the samples after it decide what it was
             cuts = np.unique(np.concatenate(([0, n], jumps, jumps + 1)))
             at = set(jumps.tolist())
@@ -490,16 +210,6 @@ class StreamingAnalyzer:
                     events += self._add(tt[c0:c1], g[c0:c1], a[c0:c1], jump=c0 in at)
             return events
         return self._add(tt, g, a)
-
-    def _jumps(self, tt: np.ndarray) -> np.ndarray:
-        """Indices of the stamps more than ``stamp_jump_s`` ahead of every stamp before."""
-        key = np.where(np.isfinite(tt), tt, -math.inf)
-        before = np.empty(tt.shape[0])
-        before[0] = self._last_t
-        np.maximum.accumulate(key[:-1], out=before[1:])
-        np.maximum(before[1:], self._last_t, out=before[1:])
-        with np.errstate(invalid="ignore"):
-            return np.flatnonzero(np.isfinite(before) & (key - before > self.config.stamp_jump_s))
 
     def _add(self, tt: np.ndarray, g: np.ndarray, a: np.ndarray, *,
              jump: bool = False) -> list[Event]:
@@ -523,15 +233,7 @@ class StreamingAnalyzer:
         if jump:
             self._jump = (self._last_t, float(tt[0]))
         # stamp order: drop duplicates and out-of-order samples
-        fin_t = np.isfinite(tt)
-        key = np.where(fin_t, tt, -math.inf)
-        run = np.empty(n)
-        run[0] = self._last_t
-        np.maximum.accumulate(key[:-1], out=run[1:])
-        np.maximum(run[1:], self._last_t, out=run[1:])
-        dup = fin_t & (tt == run)
-        ooo = fin_t & (tt < run)
-        self._last_t = max(self._last_t, float(key.max()))
+        fin_t, dup, ooo, self._last_t = stamp_order(tt, self._last_t)
         keep = ~(dup | ooo)
         self._received += n
         c["rejected_duplicate"] += int(dup.sum())
@@ -600,22 +302,12 @@ class StreamingAnalyzer:
                     np.rint(dt[gap] * fs) - 1, 0).sum())
         self._rate_fit.add(t, self.rate_hz or fs)
         # sample-rate watch: median of the last rate_check_samples stamp steps
-        steps = dt[fine]
-        size = self._dts.shape[0]
-        if steps.size:
-            if steps.size >= size:
-                self._dts[:] = steps[-size:]
-            else:              # ring buffer (order is irrelevant for the median)
-                idx = (self._dts_n + np.arange(steps.size)) % size
-                self._dts[idx] = steps
-            self._dts_n += steps.size
-            self._dts_new += steps.size
-        if self._dts_n >= size and self._dts_new >= size // 4:
-            self._dts_new = 0
-            if self._rate_changed(fs):
-                self._rate_change(float(t[-1]), fs, 1.0 / float(np.median(self._dts)), events)
-                self._feed(t, g, a, bad, events)
-                return
+        self._rate_watch.add(dt[fine])
+        measured = self._rate_watch.check(fs)
+        if measured is not None:
+            self._rate_change(float(t[-1]), fs, measured, events)
+            self._feed(t, g, a, bad, events)
+            return
         flags = self._det.update_arrays(t, g, a, invalid=bad)
         actions = self._tracker.update(flags)
         self._apply(actions, t, g, a, events)
@@ -715,22 +407,6 @@ class StreamingAnalyzer:
             return None
         return StopEvent(t_start=w["t0"], t_end=w["t1"], gyro_mean=w["sg"] / w["n"],
                          accel_mean=w["sa"] / w["n"], n=int(w["n"]))
-
-    def _rate_changed(self, fs: float) -> bool:
-        """The rule of :class:`StreamingConfig`: a sustained, consistent new rate in range."""
-        cfg = self.config
-        tol = cfg.rate_tolerance
-        med = float(np.median(self._dts))
-        candidate, self._rate_candidate = self._rate_candidate, None
-        if abs(med * fs - 1.0) <= tol:
-            return False
-        consistent = float(np.mean(np.abs(self._dts / med - 1.0) <= tol)) >= 0.9
-        if not consistent or not (cfg.fs_min_hz <= 1.0 / med <= cfg.fs_max_hz):
-            return False
-        if candidate is not None and abs(med / candidate - 1.0) <= tol:
-            return True
-        self._rate_candidate = med
-        return False
 
     def _rate_change(self, t: float, old_fs: float, measured: float,
                      events: list[Event]) -> None:

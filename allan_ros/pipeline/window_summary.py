@@ -32,7 +32,7 @@ class WindowSummary:
         Mean specific force over the windows [input units] (the accelerometer unit check
         reads it); None without accelerometer data, or with only some of its axes.
     clipped : tuple of dict
-        Clipped axis sides left out (offline, :func:`allan_ros.pipeline.analysis.reject_clipped`):
+        Clipped axis sides left out (offline, :func:`allan_ros.pipeline.clipping.reject_clipped`):
         ``{'sensor', 'axis', 'value', 'count', 'action'}`` each.
     axes : dict
         Sensor -> the axes analysed, for a sensor with fewer than three (a single-axis log,

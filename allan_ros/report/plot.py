@@ -22,14 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from allan_ros.model.ieee952 import (
-    READOFF_TAU_S,
-    TERMS,
-    gauss_markov_avar,
-    sinusoid_avar,
-    term_avar,
-)
-from allan_ros.report.types import Axis, Report, Sensor, TermValue, as_report, as_sensor, as_term
+from allan_ros.model.ieee952 import READOFF_TAU_S, TERMS, term_avar
+from allan_ros.report.model_curve import EXTRA_TERMS, extra_avar, fitted_avar
+from allan_ros.report.types import Axis, Report, Sensor, as_report, as_sensor
 
 MISSING_MATPLOTLIB = (
     "allan.png not written: matplotlib is not installed "
@@ -76,44 +71,6 @@ def have_matplotlib() -> bool:
     except ImportError:
         return False
     return True
-
-
-def model_avar(terms: Mapping[str, Any], tau: np.ndarray) -> np.ndarray:
-    """The fitted model's Allan variance at ``tau`` [s] from a report's ``terms`` block (term
-    data or :class:`~allan_ros.report.types.TermValue`): every term at its maximum-likelihood
-    ``estimate`` (the curve the fit found, identified or not), or, for reports without
-    estimates, the identified values."""
-    total = np.zeros_like(tau, dtype=float)
-    for name in TERMS:
-        term = as_term(terms.get(name))
-        if term.has_estimate:
-            value = term.estimate
-        else:
-            value = term.value if term.identifiable else None
-        if value:
-            total += term_avar(name, value, tau)
-    for name in _EXTRA_TERMS:
-        term = as_term(terms.get(name))
-        if term.estimate:
-            total += _extra_avar(name, term, term.estimate, tau)
-    return total
-
-
-#: the optional IEEE 952 terms of the fit (a parameter beside the coefficient)
-_EXTRA_TERMS = ("gauss_markov", "sinusoid")
-
-
-def _extra_avar(name: str, term: TermValue, coefficient: float, tau: np.ndarray) -> np.ndarray:
-    """AVAR of the Gauss-Markov term (sigma, T) or the sinusoid (amplitude, frequency) at the
-    term's estimated parameter; zero when the report lacks it."""
-    param = term.correlation_time_s if name == "gauss_markov" else term.frequency_hz
-    p = None if param is None else (param.estimate if param.estimate is not None
-                                    else param.value)
-    if not p:
-        return np.zeros_like(tau, dtype=float)
-    if name == "gauss_markov":
-        return gauss_markov_avar(tau, coefficient, p)
-    return sinusoid_avar(tau, coefficient, p)
 
 
 def render_png(report: Report | Mapping[str, Any], *, dpi: int = 110) -> bytes | None:
@@ -233,17 +190,17 @@ def _draw_axis(ax: Any, axd: Axis, drawn: _Drawn) -> None:
     if not len(tau):
         return
     tt = np.geomspace(tau[0], tau[-1], 200)
-    model = model_avar(axd.terms, tt)
+    model = fitted_avar(axd.terms, tt)
     if np.any(model > 0):
         ax.loglog(tt, np.sqrt(model), color=_MODEL_COLORS.get(axd.name, "black"),
                   **(_MISFIT_MODEL_STYLE if fit.misfit else _MODEL_STYLE))
         drawn.model = True
-    for name in (*TERMS, *_EXTRA_TERMS):
+    for name in (*TERMS, *EXTRA_TERMS):
         term = axd.term(name)
         if not (term.value and term.identifiable):
             continue
         line = (term_avar(name, term.value, tt) if name in TERMS
-                else _extra_avar(name, term, term.value, tt))
+                else extra_avar(name, term, term.value, tt))
         if not np.any(line > 0):
             continue
         doubtful = fit.misfit and name in _FOUND_BY_TEST
@@ -310,7 +267,7 @@ def _legend_handles(ax: Any, drawn: _Drawn, conf: str, excluded: str) -> list[An
         handles.append(Line2D([], [], color="0.15", label="fitted IEEE 952 model, per axis"
                               + ("\n(darker; dash-dot: misfit)" if drawn.misfits
                                  else " (darker)"), **_MODEL_STYLE))
-    for name in (*TERMS, *_EXTRA_TERMS):
+    for name in (*TERMS, *EXTRA_TERMS):
         if name in drawn.terms:
             doubtful = drawn.terms[name]
             handles.append(Line2D([], [], color=_TERM_COLORS[name],

@@ -1,7 +1,7 @@
 """Typed access to a report (schema 1): what every reader of ``report.json`` uses.
 
-``analysis.build_report`` produces the report as plain JSON data (so ``report.json`` is that
-data, written once); the readers — the CLI summary, the ROS messages, the diagnostics, the
+``pipeline.assemble.build_report`` produces the report as plain JSON data (so ``report.json``
+is that data, written once); the readers — the CLI summary, the ROS messages, the diagnostics, the
 plot, ``allan.csv``, the demo's table — read it through these frozen views instead of string
 keys, so a renamed or missing key is a type error in one place rather than a silent ``None``
 in eight. Each view wraps the mapping it reads and gives it back unchanged
@@ -257,7 +257,7 @@ class DiscreteTime:
 
 @dataclass(frozen=True)
 class Evidence:
-    """An axis's ``evidence`` block (:func:`allan_ros.pipeline.analysis.evidence_block`): the PSD's
+    """An axis's ``evidence`` block (:func:`allan_ros.pipeline.assemble.evidence_block`): the PSD's
     findings, N against the PSD floor, stationarity and tails; every property None where the
     report has no evidence."""
 

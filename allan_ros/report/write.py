@@ -117,7 +117,7 @@ def _misfit_where(axis: Mapping[str, Any]) -> str:
     range, with the run of same-sign residuals around it), e.g. ``'; the curve lies 12 %
     above the model at 2.1-8.4 s (a hump, a line or a drift the model lacks)'``; '' without a
     curve."""
-    from allan_ros.report.plot import model_avar
+    from allan_ros.report.model_curve import fitted_avar
 
     curve, fit = axis.get("curve") or {}, axis.get("fit") or {}
     try:
@@ -131,7 +131,7 @@ def _misfit_where(axis: Mapping[str, Any]) -> str:
     if np.count_nonzero(sel) < 2:
         return ""
     tau, dev, edf = tau[sel], dev[sel], edf[sel]
-    model = model_avar(axis.get("terms") or {}, tau)
+    model = fitted_avar(axis.get("terms") or {}, tau)
     if not np.all(np.isfinite(model) & (model > 0)):
         return ""
     r = np.log(dev * dev / model)
