@@ -24,7 +24,8 @@ from allan_ros.io.writers import write_mcap
 from allan_ros.offline.cli import main
 from allan_ros.pipeline import checks
 from allan_ros.pipeline.analysis import AnalysisConfig, analyze
-from allan_ros.pipeline.streaming import StreamingAnalyzer, StreamingConfig
+from allan_ros.pipeline.streaming import StreamingAnalyzer
+from allan_ros.pipeline.streaming_types import StreamingConfig
 
 FS = 100.0
 T0 = 1.7e9
@@ -522,7 +523,16 @@ def test_fuzz_csv_reader_options(tmp_path: Path, values: list, k: int, delim: st
     assert np.array_equal(np.isnan(data.data), np.isnan(want))
     tcol = [j for j, n in keep if n == "t"]
     if tcol:
-        assert data.t is not None and np.array_equal(data.t, table[:, tcol[0]], equal_nan=True)
+        # epoch-sized stamps are read in the unit the reader names (units["time"])
+        unit = (data.units or {}).get("time") or "s"
+        scale = {"ms": 1e-3, "us": 1e-6, "ns": 1e-9}.get(unit[:2], 1.0)
+        assert "epoch" in unit or scale == 1.0, unit
+        want_t = table[:, tcol[0]] * scale
+        assert data.t is not None
+        if scale == 1e-9:       # ns columns are re-read as integers: to the nanosecond
+            assert np.allclose(data.t, want_t, rtol=1e-15, atol=1e-9, equal_nan=True)
+        else:
+            assert np.array_equal(data.t, want_t, equal_nan=True)
     rows_ok = ~np.isnan(want).any(axis=1)
     if tcol:
         rows_ok &= ~np.isnan(table[:, tcol[0]])

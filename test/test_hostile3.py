@@ -294,6 +294,20 @@ def test_epoch_time_columns_in_ms_us_ns_are_read_as_such(tmp_path: Path, unit: s
     assert read_csv(p, time_unit="s").rate_hz == pytest.approx(100.0 / scale, rel=1e-6)
 
 
+def test_a_clock_from_zero_is_not_taken_for_epoch_stamps() -> None:
+    """Epoch stamps lie close together at their size; a time column from 0 to 2e11 s (found by
+    the CSV fuzz test) has the median of epoch-ms stamps but is a clock from zero: seconds."""
+    from allan_ros.io.csv_units import epoch_time_unit
+
+    assert epoch_time_unit(np.array([0.0, 2e11])) is None
+    assert epoch_time_unit(np.linspace(0.0, 3e11, 1000)) is None
+    stamps = 1.7e12 + np.arange(100_000) * 10.0            # 1000 s of epoch ms at 100 Hz
+    assert epoch_time_unit(stamps) == "ms"
+    stamps[:5] = 0.0                                          # a few zero rows (glitches)
+    assert epoch_time_unit(stamps) == "ms"
+    assert epoch_time_unit(1.7e18 + np.arange(1000) * 1e7) == "ns"
+
+
 def test_deg_per_s_gyro_without_a_unit_stops_naming_gyro_unit(tmp_path: Path) -> None:
     """deg/s data without --gyro-unit used to warn and write an imu.yaml 57x wrong; now exit 2
     with one line naming the flag, like accel in g; a header unit counts as given."""

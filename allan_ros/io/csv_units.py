@@ -45,14 +45,19 @@ def header_unit(token: str) -> str | None:
 
 
 def epoch_time_unit(t_raw: np.ndarray) -> str | None:
-    """'ms', 'us' or 'ns' when the time column's median magnitude is that of epoch stamps in
-    that unit (1e11 to 1e14, to 1e17, above), None when it may be seconds."""
+    """'ms', 'us' or 'ns' when the time column's values are epoch stamps in that unit: their
+    median magnitude 1e11 to 1e14, to 1e17, above, and their middle 80 % spanning less than half
+    of it (a log's epoch stamps lie close together; a clock that starts at zero is not one);
+    None when they may be seconds."""
     t = np.abs(np.asarray(t_raw, dtype=np.float64))
     t = t[np.isfinite(t)]
     if t.size == 0:
         return None
     med = float(np.median(t))
     if med < 1e11:
+        return None
+    lo, hi = np.percentile(t, [10.0, 90.0])
+    if hi - lo > 0.5 * med:
         return None
     return "ms" if med < 1e14 else "us" if med < 1e17 else "ns"
 
