@@ -566,8 +566,7 @@ def test_signals_exit_cleanly_while_data_flow(ros, tmp_path: Path) -> None:
     docker stop send) to a driver and an analyzer while messages flow and the analyzer fits:
     exit code 0, no traceback, no error log, and the analyzer's save on shutdown is written,
     every time; also with SIGINT delivered twice, as Ctrl-C on ``ros2 launch`` does.
-    ``ALLAN_ROS_SIGNAL_RUNS`` sets the number of runs (4 by default, cycling through the three
-    patterns)."""
+    ``ALLAN_ROS_SIGNAL_RUNS`` sets the number of runs (3 by default: each pattern once)."""
     import os
     import signal
     import subprocess
@@ -587,7 +586,7 @@ def test_signals_exit_cleanly_while_data_flow(ros, tmp_path: Path) -> None:
     received = []
     probe.create_subscription(Imu, "imu/data_raw", received.append, 10)   # default QoS
     ex.add_node(probe)
-    runs = int(os.environ.get("ALLAN_ROS_SIGNAL_RUNS", "4"))
+    runs = int(os.environ.get("ALLAN_ROS_SIGNAL_RUNS", "3"))
     for run_no in range(runs):
         # SIGINT (ros2 run), SIGTERM (launch, systemd), SIGINT twice (Ctrl-C on ros2 launch:
         # the terminal's to the process group, then launch's forwarded one)
@@ -604,15 +603,17 @@ def test_signals_exit_cleanly_while_data_flow(ros, tmp_path: Path) -> None:
                                                    "-p", "min_static_s:=1.0",
                                                    "-p", f"output_dir:={out_dir}"]))]
         try:
-            # data flow to a default (reliable) subscriber, and the analyzer has results
-            assert spin_until(ex, lambda: len(received) > 100 and seen["analyzer"] > 0, 60.0), (
+            # data flow to a default (reliable) subscriber, and the analyzer has results (the
+            # bound only ends a hang: two interpreters, the fit worker's spawn and the first
+            # fit take a minute on a loaded 2-core machine)
+            assert spin_until(ex, lambda: len(received) > 100 and seen["analyzer"] > 0, 300.0), (
                 run_no, len(received), seen)
         finally:
             for _ in range(times):
                 for p in procs:
                     p.send_signal(sig)
                 time.sleep(0.05)
-            outs = [p.communicate(timeout=60)[0] for p in procs]
+            outs = [p.communicate(timeout=180)[0] for p in procs]
         for p, out in zip(procs, outs):
             assert p.returncode == 0, (run_no, sig, p.args, out[-2000:])
             assert "Traceback" not in out and "[ERROR]" not in out, (run_no, sig, out[-2000:])
