@@ -122,8 +122,8 @@ def _live_report(samples: ImuSamples, spectrum: bool) -> dict:
         i += k
     an.flush()
     curves = {"gyro": an.gyro_result(0.683), "accel": an.accel_result(0.683)}
-    meta = {"source": "live", "spectra": an.spectra()}
-    return live_worker.fit((curves, AnalysisConfig(), an.window_summary(), meta))
+    return live_worker.fit(live_worker.Snapshot(curves, AnalysisConfig(), an.window_summary(),
+                                                {"source": "live"}, spectra=an.spectra()))
 
 
 def test_the_live_fit_starts_past_a_skirt_where_the_offline_fit_does() -> None:

@@ -77,8 +77,8 @@ def _live() -> dict[str, Any]:
     gyro, accel = an.gyro_result(), an.accel_result()
     assert gyro is not None and accel is not None
     windows = an.window_summary()
-    return live_worker.fit(({"gyro": gyro, "accel": accel}, AnalysisConfig(), windows,
-                            {"source": "live"}))
+    return live_worker.fit(live_worker.Snapshot({"gyro": gyro, "accel": accel}, AnalysisConfig(),
+                                                windows, {"source": "live"}))
 
 
 def _demo(tmp: Path) -> dict[str, Any]:

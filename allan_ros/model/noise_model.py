@@ -271,15 +271,6 @@ def fit_axis(tau: Any, avar: Any, edf: Any = None, *, sensor: str = "gyro",
     AxisFit
     """
     sensor = _check_sensor(sensor)
-    tau = np.asarray(tau, dtype=np.float64).reshape(-1)
-    avar = np.asarray(avar, dtype=np.float64).reshape(-1)
-    if tau.shape != avar.shape:
-        raise ValueError(f"tau {tau.shape} and avar {avar.shape} differ in shape")
-    if edf is not None:
-        edf = np.asarray(edf, dtype=np.float64).reshape(-1)
-        if edf.shape != tau.shape:
-            raise ValueError(f"edf {edf.shape} and tau {tau.shape} differ in shape")
-    sensor = _check_sensor(sensor)
     t, a, nu_given, fs = _usable_points(tau, avar, edf, fs, n_samples)
     units = UNITS[sensor]
     slope0 = short_tau_slope(t, a)

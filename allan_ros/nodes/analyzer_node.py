@@ -367,7 +367,7 @@ class AllanAnalyzerNode(Node):
         args = self._snapshot()
         return None if args is None else live_worker.fit(args)
 
-    def _snapshot(self) -> live_worker.FitArgs | None:
+    def _snapshot(self) -> live_worker.Snapshot | None:
         """A snapshot of the curves and of what the report says about them (taken here, on the
         executor's thread: cheap); :func:`live_worker.fit` turns it into a report on the
         worker. None before there are curves."""
@@ -387,9 +387,9 @@ class AllanAnalyzerNode(Node):
                              gyro_lowpass_hz=self.values["gyro_lowpass_hz"] or None)
         self.snapshots += 1
         meta = {"source": "live", "topic": self.topic, "counters": dict(c.__dict__),
-                "snapshot": self.snapshots, "report_blocks": self.monitor.report_blocks(),
-                "spectra": spectra}
-        return {"gyro": gyro, "accel": accel}, cfg, windows, meta
+                "snapshot": self.snapshots}
+        return live_worker.Snapshot({"gyro": gyro, "accel": accel}, cfg, windows, meta,
+                                    blocks=self.monitor.report_blocks(), spectra=spectra)
 
     def _on_publish(self) -> None:
         """Start the next fit off the executor (one at a time): it takes up to seconds on a
@@ -518,7 +518,7 @@ class AllanAnalyzerNode(Node):
         """The consumers' files each save writes (the ``exports`` parameter)."""
         return parse_exports(str(self.values["exports"]))
 
-    def _save_args(self) -> tuple[str, dict[str, Any] | None, live_worker.FitArgs | None,
+    def _save_args(self) -> tuple[str, dict[str, Any] | None, live_worker.Snapshot | None,
                                   tuple[str, ...]]:
         """What :func:`live_worker.save` needs (taken on the executor's thread): the output
         directory and the current report, or a snapshot to fit. Raises ValueError when there is

@@ -152,14 +152,12 @@ def main(argv: list[str] | None = None) -> int:
     lowpass = min(DriverConfig(odr_hz=args.odr).gyro_cutoffs_hz)
     # the live analyzer's route: its snapshot (curves, windows, the static pieces' spectra)
     # through the worker's fit
-    report = live_worker.fit(({"gyro": gyro, "accel": accel},
-                              AnalysisConfig(gyro_lowpass_hz=lowpass), windows,
-                              {"source": "allan_demo (simulated LSM9DS1)",
-                               "odr_hz": args.odr, "seed": args.seed,
-                               "simulated_s": args.duration,
-                               "truth": {"gyro": GYRO_TRUTH.__dict__,
-                                         "accel": ACCEL_TRUTH.__dict__},
-                               "spectra": analyzer.spectra()}))
+    report = live_worker.fit(live_worker.Snapshot(
+        {"gyro": gyro, "accel": accel}, AnalysisConfig(gyro_lowpass_hz=lowpass), windows,
+        {"source": "allan_demo (simulated LSM9DS1)", "odr_hz": args.odr, "seed": args.seed,
+         "simulated_s": args.duration,
+         "truth": {"gyro": GYRO_TRUTH.__dict__, "accel": ACCEL_TRUTH.__dict__}},
+        spectra=analyzer.spectra()))
     written = write_outputs(report, args.out)
     # the paths as the user gave --out, not resolved: the same text on every machine
     shown = {kind: args.out / Path(path).name for kind, path in written.items()}

@@ -15,6 +15,7 @@ import multiprocessing
 import signal
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -27,12 +28,39 @@ from allan_ros.pipeline.live_spectrum import evidence_of_psd
 from allan_ros.pipeline.window_summary import WindowSummary
 from allan_ros.report.write import write_outputs
 
-__all__ = ["WORKER_KINDS", "fit", "make_pool", "plot_png", "save", "stop_pool", "write_report"]
+__all__ = ["WORKER_KINDS", "Snapshot", "fit", "make_pool", "plot_png", "save", "stop_pool",
+           "write_report"]
 
 WORKER_KINDS = ("process", "thread")
 
-FitArgs = tuple[Mapping[str, AllanResult], AnalysisConfig, WindowSummary | Mapping[str, Any],
-                Mapping[str, Any]]
+@dataclass(frozen=True)
+class Snapshot:
+    """What the live analyzer hands its worker (taken on the executor's thread, a few kB that
+    travel to the worker process).
+
+    Attributes
+    ----------
+    curves : mapping
+        The pooled curves per sensor (``gyro``, ``accel``: :class:`AllanResult`).
+    config : AnalysisConfig
+        How they are fitted.
+    windows : WindowSummary or mapping
+        The static windows pooled so far.
+    input_meta : mapping
+        The report's ``input`` block (source, topic, counters, snapshot number, ...).
+    blocks : mapping
+        Top-level report blocks of the monitor (``monitor``, ``temperature``).
+    spectra : mapping
+        Per sensor ``(f, psd, segments, steps)`` of the static pieces' Welch PSD
+        (:meth:`StreamingAnalyzer.spectra`): the fit's evidence.
+    """
+
+    curves: Mapping[str, AllanResult]
+    config: AnalysisConfig
+    windows: WindowSummary | Mapping[str, Any]
+    input_meta: Mapping[str, Any]
+    blocks: Mapping[str, Any] = field(default_factory=dict)
+    spectra: Mapping[str, Any] = field(default_factory=dict)
 
 
 def _init_worker() -> None:
@@ -52,20 +80,17 @@ def make_pool(kind: str) -> Executor:
     raise ValueError(f"worker kind must be one of {WORKER_KINDS}, got {kind!r}")
 
 
-def fit(args: FitArgs) -> dict[str, Any]:
-    """The report (schema 1) of a snapshot ``(curves, config, windows, input_meta)``; the
-    meta's ``report_blocks`` (the monitor's ``monitor`` and ``temperature`` blocks) become
-    top-level blocks of the report, its ``spectra`` (the static pieces' Welch PSD per sensor,
-    :meth:`StreamingAnalyzer.spectra`) the fit's evidence, as the samples' spectrum is
-    offline (:func:`allan_ros.model.psd_evidence.spectrum_evidence`)."""
-    curves, config, windows, meta = args
-    blocks = meta.get("report_blocks") or {}
-    spectra = meta.get("spectra") or {}
-    meta = {k: v for k, v in meta.items() if k not in ("report_blocks", "spectra")}
+def fit(snap: Snapshot) -> dict[str, Any]:
+    """The report (schema 1) of a :class:`Snapshot`: its curves fitted with the evidence of
+    its spectra (as the samples' spectrum is offline,
+    :func:`allan_ros.model.psd_evidence.spectrum_evidence`), its monitor blocks top-level
+    blocks of the report, built once by :func:`build_report`."""
+    curves = snap.curves
     evidence = {s: _evidence(s, f, psd, k, curves[s].fs, steps)
-                for s, (f, psd, k, steps) in spectra.items() if s in curves}
-    return build_report(curves, config=config, windows=windows, input_meta=meta,
-                        evidence=evidence or None, extras=ReportExtras(blocks=blocks))
+                for s, (f, psd, k, steps) in snap.spectra.items() if s in curves}
+    return build_report(curves, config=snap.config, windows=snap.windows,
+                        input_meta=snap.input_meta, evidence=evidence or None,
+                        extras=ReportExtras(blocks=snap.blocks))
 
 
 #: the last spectrum's evidence per sensor, kept by the worker (a process or a thread lives as
@@ -127,12 +152,12 @@ def stop_pool(pool: Executor) -> None:
     pool.shutdown(wait=True, cancel_futures=True)
 
 
-def save(out_dir: str, report: Mapping[str, Any] | None, args: FitArgs | None,
+def save(out_dir: str, report: Mapping[str, Any] | None, snap: Snapshot | None,
          exports: Sequence[str] = ("kalibr",)) -> tuple[Mapping[str, Any], dict[str, Path]]:
-    """Write the output set of ``report`` (or of a fresh fit of ``args``) into ``out_dir``,
+    """Write the output set of ``report`` (or of a fresh fit of ``snap``) into ``out_dir``,
     with the consumers' files of ``exports``; returns the report and the written paths."""
     if report is None:
-        if args is None:
+        if snap is None:
             raise ValueError("nothing to save: neither a report nor a snapshot")
-        report = fit(args)
+        report = fit(snap)
     return report, write_outputs(report, out_dir, exports=exports)
