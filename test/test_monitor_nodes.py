@@ -71,15 +71,18 @@ def test_a_knock_raises_the_alarm_and_a_picture_follows_each_fit(ros) -> None:  
     assert not mon.alarms, [a.text() for a in mon.alarms]
     assert alarms and alarms[-1].level == DiagnosticStatus.OK, alarms[-1:]
 
-    # the knock: the chip's gyro white noise doubled at runtime through the parameter service
-    tested = mon.change.blocks_tested
-    _set_double(probe, ex, "lsm9ds1_driver", "sim_gyro_noise_factor", 2.0)
+    # the knock: the chip's gyro white noise 1.5x at runtime through the parameter service
+    # (the monitoring Monte Carlo's step; a 2x step also reads as motion to the static detector
+    # for the ~90 s its noise scale takes to follow: pipeline/detector.py, CAL_MEMORY)
+    _set_double(probe, ex, "lsm9ds1_driver", "sim_gyro_noise_factor", 1.5)
+    tested = mon.change.blocks_tested           # the knock is in effect from here
     assert spin_until(ex, lambda: bool(alarms) and alarms[-1].level == DiagnosticStatus.WARN,
                       120.0), [a.message for a in alarms]
     text = alarms[-1].message
     assert "gyro" in text and "white noise" in text and "baseline [" in text, text
-    # raised within the blocks that followed the knock (5 s each): the first or the second
-    assert mon.change.blocks_tested - tested <= 3
+    # raised within 30 s of static data after the knock (six 5 s blocks; 3 on a quiet machine,
+    # 5 beside the rest of the suite; the Monte Carlo's 1.5x steps took 39 s median, 78 s max)
+    assert mon.change.blocks_tested - tested <= 6
     factors = [a.factor for a in mon.alarms if a.sensor == "gyro" and a.kind == "white_noise"]
     assert factors and all(1.3 < f < 3.0 for f in factors), factors
     values = {kv.key: kv.value for kv in alarms[-1].values}

@@ -184,6 +184,30 @@ def test_calibration_ignores_motion_and_forgets_nothing_at_gaps() -> None:
     np.testing.assert_allclose(det.noise_sigma, [0.005] * 3 + [0.03] * 3, rtol=0.1)
 
 
+def test_a_noise_step_reads_as_static_again_within_the_calibrations_memory() -> None:
+    """A gyro whose white noise doubles after ten still minutes (a knock) reads as moving only
+    until the noise scale, the percentile of the latest CAL_MEMORY quiet windows, has followed:
+    about 90 windows. Over every window so far it stayed 'moving' for three times the run
+    before the step: 30 min here, hiding the knock from the monitor."""
+    from allan_ros.pipeline.detector import CAL_MEMORY
+
+    rng = np.random.default_rng(23)
+    fs = 100.0
+    pre, post = 600.0, 240.0
+    n0, n = int(pre * fs), int((pre + post) * fs)
+    t, gyro, accel = mems_still(n, fs, rng)
+    gyro[n0:] += 0.005 * np.sqrt(3.0) * rng.standard_normal((n - n0, 3))   # sigma x 2
+    det = StaticDetector(DetectorConfig(), fs)
+    flags = np.concatenate([det.update(ImuSamples(t[i:i + 1000], gyro[i:i + 1000],
+                                                  accel[i:i + 1000]))
+                            for i in range(0, n, 1000)])
+    assert flags[int(60 * fs):n0].mean() > 0.99                  # still before the knock
+    assert not flags[n0 + int(10 * fs):n0 + int(60 * fs)].any()  # the step reads as moving
+    back = n0 + int(1.2 * CAL_MEMORY * fs)                        # 120 windows of 1 s, +20 %
+    assert flags[back:].all()
+    np.testing.assert_allclose(det.noise_sigma[:3], 0.01, rtol=0.1)
+
+
 def test_a_dead_axis_is_left_out() -> None:
     rng = np.random.default_rng(20)
     fs = 100.0

@@ -37,16 +37,18 @@ Noise scale: fixed or from the data
 ``gyro_sigma``/``accel_sigma`` given: ``sigma_i`` is that per-sample standard deviation, scaled to
 block means as ``sigma / sqrt(D)`` (white noise). Left at None (the default), the detector
 *calibrates itself*: every complete, non-overlapping window of ``W`` blocks of a run yields the
-sample variance ``v_i`` of each axis, and ``sigma_i^2`` is the 25th percentile of the windows seen
-so far divided by the same percentile of ``chi^2_{W-1}/(W-1)`` (exact for white noise). Only
-windows that look like noise enter: the von Neumann ratio of variance to half the mean squared
-successive difference is about 1 for white noise (up to about 3 for the sensor's own low-pass
-filtered noise) and large for motion, which is smooth at 100 Hz; windows with a ratio above 8 on
-any axis are left out. The percentile comes from a fixed log-spaced histogram (0.01 decade), so
-the memory is bounded whatever the run length, the result does not depend on how the stream is
-cut into batches, and the scale follows the data in any unit (deg/s, g, ...). Until the first
-such window is complete the detector says *moving*. An axis whose quiet windows have zero
-variance (a dead or coarsely quantised axis) is left out of the test.
+sample variance ``v_i`` of each axis, and ``sigma_i^2`` is the 25th percentile of the latest
+:data:`CAL_MEMORY` (120) such windows divided by the same percentile of ``chi^2_{W-1}/(W-1)``
+(exact for white noise): a sensor whose noise steps up is static again once three quarters of
+them are the new noise's. Only windows that look like noise enter: the von Neumann ratio of
+variance to half the mean squared successive difference is about 1 for white noise (up to about
+3 for the sensor's own low-pass filtered noise) and large for motion, which is smooth at 100 Hz;
+windows with a ratio above 8 on any axis are left out. The percentile comes from a fixed
+log-spaced histogram (0.01 decade), so the memory is bounded whatever the run length, the result
+does not depend on how the stream is cut into batches, and the scale follows the data in any
+unit (deg/s, g, ...). Until the first such window is complete the detector says *moving*.
+An axis whose quiet windows have zero variance (a dead or coarsely quantised axis) is left out
+of the test.
 
 Hysteresis: the state goes *moving -> static* when ``T < threshold / hysteresis`` and *static ->
 moving* when ``T > threshold``. A raw sample carries the state after the last block complete at
@@ -68,7 +70,7 @@ from allan_ros.base.samples import ImuSamples
 from allan_ros.base.units import STANDARD_GRAVITY
 from allan_ros.base.validate import check_fs
 
-__all__ = ["DetectorConfig", "StaticDetector", "block_factor"]
+__all__ = ["CAL_MEMORY", "DetectorConfig", "StaticDetector", "block_factor"]
 
 _GYRO_MODES = ("deviation", "raw")
 _ACCEL_MODES = ("deviation", "gravity")
@@ -80,6 +82,12 @@ CAL_QUANTILE = 0.25
 #: Largest von Neumann ratio (variance / half mean squared successive difference) of a window
 #: taken for noise.
 CAL_MAX_RATIO = 8.0
+#: Quiet windows the noise scale is the percentile of: the latest ones (2 min of the default
+#: 1 s window). A sensor whose noise steps up (a knock: the gyro's white noise 2x) reads as
+#: moving until three quarters of them are the new noise's, 90 windows; with every window so
+#: far it read as moving for three times as long as it had run before the step, which hid the
+#: step from the monitor.
+CAL_MEMORY = 120
 # log10(variance) histogram of the calibration windows: bin 0 holds zero variances.
 _H_LO, _H_STEP, _H_BINS = -40.0, 0.01, 8000
 # Blocks tested at a time (arrays of 18 x 4096 floats: a fresh 20 MB array per pass over
@@ -287,12 +295,13 @@ class StaticDetector:
         # cumsum of the 8000 bins per calibrated window was a third of the detector's time)
         self._cum = np.zeros((6, _H_BINS), dtype=np.int64)
         self._n_cal = 0
+        self._ring = np.zeros((CAL_MEMORY, 6), dtype=np.int64)   # the latest windows' bins
         self._sig2 = self._fixed_sig2.copy()
         self._restart()
 
     @property
     def calibration_windows(self) -> int:
-        """Number of windows the noise scale was calibrated from so far."""
+        """Number of quiet windows seen so far (the scale is of the latest :data:`CAL_MEMORY`)."""
         return self._n_cal
 
     @property
@@ -526,12 +535,17 @@ class StaticDetector:
         last = None
         for k, row in enumerate(bins):
             if noise[k]:
+                slot = self._n_cal % CAL_MEMORY
+                if self._n_cal >= CAL_MEMORY:       # the oldest window leaves the memory
+                    for j, b in enumerate(self._ring[slot].tolist()):
+                        self._cum[j, b:] -= 1
                 for j, b in enumerate(row):
                     self._cum[j, b:] += 1
+                self._ring[slot] = row
                 self._n_cal += 1
                 # the number of bins whose cumulative count is below the target
                 # (non-decreasing counts); whole counts: below q * n is below its ceiling
-                target = math.ceil(CAL_QUANTILE * self._n_cal)
+                target = math.ceil(CAL_QUANTILE * min(self._n_cal, CAL_MEMORY))
                 idx = [int(np.searchsorted(r, target)) for r in self._cum]
                 if idx != last:             # the same bins give the same scale
                     last = idx
