@@ -234,10 +234,13 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.einsum("i,i->", a, b))
 
 
-def ident_sums(x: np.ndarray, m: Any) -> IdentSums:
+def ident_sums(x: np.ndarray, m: Any, *, workers: int = 1) -> IdentSums:
     """:class:`IdentSums` of one window of angle points ``x`` (N, c) at factors ``m``.
 
-    Direct sums, O(N) per averaging factor and column, on contiguous columns.
+    Direct sums, O(N) per averaging factor and column, on contiguous columns. ``workers``
+    threads share the (column, factor) sums of a long window (numpy releases the interpreter
+    lock in them); every sum is the same operations on the same operands whatever the split,
+    so the result does not depend on ``workers``.
     """
     xa = np.asarray(x, dtype=np.float64)
     if xa.ndim == 1:
@@ -246,32 +249,55 @@ def ident_sums(x: np.ndarray, m: Any) -> IdentSums:
     out = IdentSums.zeros(mi, xa.shape[1])
     n = xa.shape[0]
     cols = np.ascontiguousarray(xa.T)
-    buf = np.empty(max(n - 2, 0))     # one buffer for every d: no page faults per m and column
-    for i, mm in enumerate(mi.tolist()):
+    factors = [(i, mm) for i, mm in enumerate(mi.tolist()) if n - 2 * mm >= 2]
+    for i, mm in factors:
         nd = n - 2 * mm
-        if nd < 2:
-            continue
-        lags = ((mm, out.pm, out.qm, out.km), (mm // 2, out.ph, out.qh, out.kh))
-        runs = nd // mm if mm >= 2 else 0
-        d = buf[:nd]
-        for j, col in enumerate(cols):
-            np.multiply(col[mm:n - mm], 2.0, out=d)      # x[k+2m] - 2 x[k+m] + x[k]
-            np.subtract(col[2 * mm:], d, out=d)
-            d += col[:nd]
-            total = _dot(d, d)
-            for lag, p, q, cnt in lags:
-                if lag < 1 or nd <= lag:
-                    continue
-                p[i, j] = _dot(d[lag:], d[:nd - lag])
-                # the later and the earlier member of each pair: the total less the first /
-                # last ``lag`` squares
-                q[i, j] = total - 0.5 * (_dot(d[:lag], d[:lag]) + _dot(d[nd - lag:], d[nd - lag:]))
-                cnt[i] = nd - lag
-            if runs >= 1:
-                out.pn[i, j], out.qn[i, j] = _run_sums(d, mm, total)
-        if runs >= 1:
-            out.kn[i] = runs
+        if cols.shape[0]:
+            for lag, cnt in ((mm, out.km), (mm // 2, out.kh)):
+                if lag >= 1 and nd > lag:
+                    cnt[i] = nd - lag
+        if mm >= 2 and nd // mm >= 1:
+            out.kn[i] = nd // mm
+    # tasks of about equal cost: each column's factors dealt in two interleaved halves
+    tasks = [(j, factors[h::2]) for j in range(cols.shape[0]) for h in (0, 1)]
+    workers = max(1, min(int(workers), len(tasks)))
+    if workers == 1 or n < _THREAD_MIN_N:
+        for j, part in tasks:
+            _column_sums(cols[j], j, part, out)
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            for job in [pool.submit(_column_sums, cols[j], j, part, out) for j, part in tasks]:
+                job.result()
     return out
+
+
+#: shortest window whose identification sums are shared between threads (below it a thread's
+#: start costs more than it saves)
+_THREAD_MIN_N = 1 << 16
+
+
+def _column_sums(col: np.ndarray, j: int, factors: list[tuple[int, int]],
+                 out: IdentSums) -> None:
+    """The sums of column ``j`` (``col``, contiguous) at the ``(row, m)`` of ``factors`` into
+    ``out``'s column ``j``."""
+    n = col.size
+    buf = np.empty(max(n - 2, 0))     # one buffer for every d: no page faults per m
+    for i, mm in factors:
+        nd = n - 2 * mm
+        d = buf[:nd]
+        np.multiply(col[mm:n - mm], 2.0, out=d)      # x[k+2m] - 2 x[k+m] + x[k]
+        np.subtract(col[2 * mm:], d, out=d)
+        d += col[:nd]
+        total = _dot(d, d)
+        for lag, p, q in ((mm, out.pm, out.qm), (mm // 2, out.ph, out.qh)):
+            if lag < 1 or nd <= lag:
+                continue
+            p[i, j] = _dot(d[lag:], d[:nd - lag])
+            # the later and the earlier member of each pair: the total less the first /
+            # last ``lag`` squares
+            q[i, j] = total - 0.5 * (_dot(d[:lag], d[:lag]) + _dot(d[nd - lag:], d[nd - lag:]))
+        if mm >= 2 and nd // mm >= 1:
+            out.pn[i, j], out.qn[i, j] = _run_sums(d, mm, total)
 
 
 def _run_sums(d: np.ndarray, m: int, total: float) -> tuple[float, float]:

@@ -12,32 +12,29 @@ and contributes, for every averaging factor ``m`` with ``N + 1 - 2m >= 1``, the
 
     S(m) += sum_j (x[j+2m] - 2 x[j+m] + x[j])^2,     count(m) += N + 1 - 2m.
 
-Windows are pooled by adding ``S`` and ``count`` (the usual treatment of dead time: no term spans
-a gap or a motion), and the pooled overlapping Allan variance is
-``AVAR(tau) = S / (2 tau^2 count)``, ``tau = m tau0`` (NIST SP 1065 eq. 11, IEEE Std 952-1997
-Annex C), evaluated with :func:`allan.deviations.oadev_from_sums` with ``n_samples`` = all
-samples of all windows. The reference rate ``r`` is immaterial in exact arithmetic (a constant
-rate adds a line to ``x``, which a second difference annihilates): the offline path
-(:func:`pooled_oavar`) uses the window's sample mean, exactly like
-:func:`allan.deviations.oadev` on one record, and the live path (:class:`AllanAccumulator`) the
-mean of the first batch it is given for the window (it cannot see the window's end); the two
-agree to rounding, ~1e-12 relative.
+Windows are pooled by adding ``S`` and ``count`` (no term spans a gap or a motion): the pooled
+overlapping Allan variance is ``AVAR(tau) = S / (2 tau^2 count)``, ``tau = m tau0`` (NIST SP 1065
+eq. 11), by :func:`allan.deviations.oadev_from_sums` with ``n_samples`` = all samples of all
+windows. The reference rate ``r`` is immaterial in exact arithmetic (a second difference
+annihilates a line): offline (:func:`pooled_oavar`) it is the window's mean, as in
+:func:`allan.deviations.oadev`, live (:class:`AllanAccumulator`) the mean of the window's
+first batch (it cannot see the window's end); the two agree to ~1e-12 relative.
 
 Numerics over long windows: :class:`AllanAccumulator` integrates in float64 and re-centres its
-angle buffer (subtracts a constant, which the second difference also annihilates) every time it
-compacts it, so ``|x|`` stays of the order of the angle walked over ``3 m_max`` samples, not over
-the whole window (24 h at 952 Hz is 8.2e7 samples); the sums are accumulated with Neumaier
-compensation.
+angle buffer (a constant, which the second difference annihilates) at every compaction, so
+``|x|`` stays of the order of the angle walked over ``3 m_max`` samples, not over the window
+(24 h at 952 Hz is 8.2e7 samples); the sums are Neumaier-compensated.
 
 Both also pool the noise-identification sums of :mod:`allan_ros.allan.noise_ident` over the same
-windows (:class:`PooledSums`), so the bands, too, are one rule.  The live analyzer that feeds
-an accumulator from a ROS node is :class:`allan_ros.pipeline.streaming.StreamingAnalyzer`.
+windows (:class:`PooledSums`): the bands, too, are one rule. The live analyzer feeding an
+accumulator from a ROS node is :class:`allan_ros.pipeline.streaming.StreamingAnalyzer`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -577,23 +574,26 @@ def pooled_oavar(rate: np.ndarray, fs: float, m: Any,
     ident = IdentSums.zeros(m_id, a2.shape[1])
     n_samples = 0
     n = a2.shape[0]
-    for start, stop in segments:
-        start, stop = int(start), int(stop)
-        if not (0 <= start <= stop <= n):
-            raise ValueError(f"segment [{start}, {stop}) outside the record of {n} samples")
-        length = stop - start
-        if length == 0:
-            continue
-        y = a2[start:stop]
-        if not np.all(np.isfinite(y)):
-            raise ValueError(f"segment [{start}, {stop}) contains non-finite samples")
-        n_samples += length
-        ok = (length + 1 - 2 * mi) >= 1
-        if not np.any(ok):
-            continue
-        x = _window_phase(y, fs)
-        s, c = fn(x, mi[ok])
-        total[ok] += np.asarray(s).reshape(int(ok.sum()), a2.shape[1])
-        count[ok] += np.asarray(c, dtype=np.int64)
-        ident = ident + noise_ident.ident_sums(x, m_id)
+    # a window's identification sums (direct, in two threads) beside its Allan sums (FFT)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="ident") as pool:
+        for start, stop in segments:
+            start, stop = int(start), int(stop)
+            if not (0 <= start <= stop <= n):
+                raise ValueError(f"segment [{start}, {stop}) outside the record of {n} samples")
+            length = stop - start
+            if length == 0:
+                continue
+            y = a2[start:stop]
+            if not np.all(np.isfinite(y)):
+                raise ValueError(f"segment [{start}, {stop}) contains non-finite samples")
+            n_samples += length
+            ok = (length + 1 - 2 * mi) >= 1
+            if not np.any(ok):
+                continue
+            x = _window_phase(y, fs)
+            job = pool.submit(noise_ident.ident_sums, x, m_id, workers=2)
+            s, c = fn(x, mi[ok])
+            total[ok] += np.asarray(s).reshape(int(ok.sum()), a2.shape[1])
+            count[ok] += np.asarray(c, dtype=np.int64)
+            ident = ident + job.result()
     return PooledSums(total[:, 0] if one_d else total, count, n_samples, ident)
