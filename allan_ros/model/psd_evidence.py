@@ -415,9 +415,21 @@ def spectrum_evidence(f: np.ndarray, s: np.ndarray, segments: int, fs: float,
     return ev if step is None else replace(ev, step=float(step))
 
 
-def evidence_of(rate: Any, fs: float) -> list[AxisEvidence]:
-    """:func:`axis_evidence` of every column of ``rate`` (n,) or (n, c)."""
+def evidence_of(rate: Any, fs: float, *, workers: int = 2) -> list[AxisEvidence]:
+    """:func:`axis_evidence` of every column of ``rate`` (n,) or (n, c); long columns in
+    ``workers`` threads (the sort, the FFTs and the reductions release the interpreter lock;
+    each column's evidence is the same whatever the threads)."""
     arr = np.asarray(rate, dtype=np.float64)
     if arr.ndim == 1:
         arr = arr[:, None]
-    return [axis_evidence(arr[:, i], fs) for i in range(arr.shape[1])]
+    cols = range(arr.shape[1])
+    if workers < 2 or arr.shape[1] < 2 or arr.shape[0] < _THREAD_MIN_N:
+        return [axis_evidence(arr[:, i], fs) for i in cols]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=min(workers, arr.shape[1])) as pool:
+        return list(pool.map(lambda i: axis_evidence(arr[:, i], fs), cols))
+
+
+#: shortest column whose evidence is taken in threads
+_THREAD_MIN_N = 1 << 16
