@@ -366,24 +366,21 @@ def _power_terms(fitter: _Fitter, cov: AvarCovariance, c_hat: np.ndarray, d_min:
     and K on the few points at the ends of the curve."""
     model_terms = np.ones(5, dtype=bool)
     for j in (4, 0):
-        g0 = fitter.phi * (fitter.sw / (fitter.phi @ c_hat))[:, None]
-        corr0 = cov.correlation(c_hat)
-        if (j == 0 and not allow_quantization) or (j == 4 and not allow_rate_ramp):
+        allowed = allow_rate_ramp if j == 4 else allow_quantization
+        if allowed and not c_hat[j] > 0:
+            c_j, d_j, lr = c_hat, d_min, 0.0        # not in the fit: nothing to test
+        else:
+            # the fit without the term (what a term kept out of the model gets)
             start = c_hat.copy()
             start[j] = 0.0
             sub = model_terms.copy()
             sub[j] = False
             c_j, d_j = fitter.fit({j: 0.0}, start=start, free=sub)
             lr = 0.0
-        elif c_hat[j] > 0:
-            sub = model_terms.copy()
-            sub[j] = False
-            start = c_hat.copy()
-            start[j] = 0.0
-            c_j, d_j = fitter.fit({j: 0.0}, start=start, free=sub)
-            lr = (d_j - d_min) / _kappa(g0, corr0, j, model_terms & (c_hat > 0))
-        else:
-            c_j, d_j, lr = c_hat, d_min, 0.0
+            if allowed:     # the likelihood ratio of its absence over its inflation
+                g0 = fitter.phi * (fitter.sw / (fitter.phi @ c_hat))[:, None]
+                lr = (d_j - d_min) / _kappa(g0, cov.correlation(c_hat), j,
+                                            model_terms & (c_hat > 0))
         if lr < CHI2_1_99:
             model_terms[j] = False
             c_hat, d_min = c_j, d_j
